@@ -1,0 +1,1 @@
+"""Training core and the algorithms that plug into it."""

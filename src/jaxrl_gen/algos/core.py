@@ -1,0 +1,506 @@
+"""The one shared actor-critic core.
+
+``Trainer(cfg, algorithm)`` builds, for one configuration, pure functions of a single run:
+
+* ``init(key, hp) -> TrainState``
+* ``update_step(state, hp, update) -> (state, metrics)``: rollout (``lax.scan`` over T steps of
+  N envs), intrinsic rewards, advantages (GAE or V-trace), then the update *phases* (E epochs x M
+  minibatches of the clipped surrogate / policy gradient, value loss, entropy bonus, extra loss
+  terms, grad-norm clipping, one optimiser per parameter group), then the intrinsic modules' own
+  training steps;
+* ``evaluate(state, levels, key)``: episodes on the training levels or the held-out levels.
+
+and vmapped, jitted programs over runs (seeds x settings): ``chunk`` (K updates and an
+evaluation, called from a thin Python loop between which metrics and checkpoints are written) and
+``train`` (the whole run as one program). ``hp`` (:class:`~jaxrl_gen.config.HParams`) is traced,
+so runs with different hyperparameters share one compile.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import partial
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from jaxrl_gen.algos.advantages import gae, vtrace
+from jaxrl_gen.algos.plugins import OBS_TRANSFORMS, IntrinsicReward, LossContext, LossTerm, Transition
+from jaxrl_gen.config import Config, ConfigError, HParams
+from jaxrl_gen.envs.registry import get_preset, make
+from jaxrl_gen.envs.spaces import Box
+from jaxrl_gen.envs.wrappers import AutoReset, EpisodeStats, LevelSet, OptimisticVecEnv, VecEnv
+from jaxrl_gen.networks import ActorCritic, NetConfig
+
+sg = jax.lax.stop_gradient
+
+
+@dataclass(frozen=True)
+class Algorithm:
+    """What a method plugs into the core (configuration does the rest)."""
+
+    name: str = "ppo"
+    loss_terms: tuple[LossTerm, ...] = ()
+    intrinsic: tuple[IntrinsicReward, ...] = ()
+
+
+@dataclass(frozen=True)
+class Phase:
+    """One update phase: which loss, on which parameter groups, how many epochs, how often."""
+
+    kind: str  # "joint" | "policy" | "value"
+    groups: tuple[str, ...]
+    epochs: int
+    every: int = 1
+
+
+@struct.dataclass
+class RunningStats:
+    """Running mean/variance (parallel Welford), kept in the training carry."""
+
+    mean: jax.Array
+    var: jax.Array
+    count: jax.Array
+
+    @classmethod
+    def create(cls, shape: tuple[int, ...]) -> "RunningStats":
+        return cls(jnp.zeros(shape), jnp.ones(shape), jnp.asarray(1e-4))
+
+    def update(self, x: jax.Array) -> "RunningStats":
+        b_mean, b_var, n = x.mean(0), x.var(0), x.shape[0]
+        delta = b_mean - self.mean
+        tot = self.count + n
+        mean = self.mean + delta * n / tot
+        m2 = self.var * self.count + b_var * n + delta**2 * self.count * n / tot
+        return RunningStats(mean, m2 / tot, tot)
+
+    def normalize(self, x: jax.Array) -> jax.Array:
+        return jnp.clip((x - self.mean) / jnp.sqrt(self.var + 1e-8), -10.0, 10.0)
+
+
+@struct.dataclass
+class TrainState:
+    params: dict
+    opt_state: dict
+    terms: dict
+    intr: dict
+    env_state: Any
+    obs: jax.Array
+    carry: Any
+    reset: jax.Array
+    episodic: dict
+    obs_stats: RunningStats
+    ret_stats: RunningStats
+    ret_acc: jax.Array
+    key: jax.Array
+    update: jax.Array
+
+
+def _nanmean(x: jax.Array, mask: jax.Array) -> jax.Array:
+    n = mask.sum()
+    return jnp.where(n > 0, jnp.where(mask, x, 0.0).sum() / jnp.maximum(n, 1), jnp.nan)
+
+
+def _phase_metrics(kind: str, m: dict[str, jax.Array]) -> dict[str, jax.Array]:
+    """A policy phase reports no value loss and a value phase only its value loss."""
+    if kind == "policy":
+        return {k: v for k, v in m.items() if k != "loss/value"}
+    if kind == "value":
+        return {k: v for k, v in m.items() if k in ("loss/value", "grad_norm/value")}
+    return m
+
+
+class Trainer:
+    """Builds every function of one training configuration; see the module docstring."""
+
+    def __init__(self, cfg: Config, algorithm: Algorithm | None = None):
+        from jaxrl_gen.algos.registry import build_algorithm, validate
+
+        validate(cfg)
+        self.cfg = cfg
+        self.algo = algorithm if algorithm is not None else build_algorithm(cfg)
+        self.env, self.env_params = make(cfg.env, **cfg.env_options)
+        preset = get_preset(cfg.env)
+        self.train_levels = preset.train_levels(
+            None if cfg.num_levels < 0 else cfg.num_levels, None if cfg.start_level < 0 else cfg.start_level
+        )
+        self.test_levels = preset.test_levels(self.train_levels, None if cfg.test_levels == "preset" else cfg.test_levels)
+        stats = EpisodeStats(self.env)
+        if cfg.reset_ratio > 1:
+            self.venv = OptimisticVecEnv(stats, cfg.num_envs, self.train_levels, cfg.reset_ratio)
+        else:
+            self.venv = VecEnv(AutoReset(stats, self.train_levels), cfg.num_envs)
+        self.eval_envs = {
+            "train": VecEnv(AutoReset(stats, self.train_levels), cfg.num_eval_envs),
+            "test": VecEnv(AutoReset(stats, self.test_levels), cfg.num_eval_envs),
+        }
+        self.action_space = self.env.action_space(self.env_params)
+        self.obs_space = self.env.observation_space(self.env_params)
+        self.net = ActorCritic(
+            NetConfig(cfg.torso, tuple(cfg.hidden), cfg.activation, cfg.cell, cfg.rnn_size, cfg.separate_value),
+            self.action_space,
+        )
+        if cfg.separate_value:
+            self.phases = (
+                Phase("policy", ("policy",), cfg.num_epochs),
+                Phase("value", ("value",), cfg.value_epochs, cfg.value_every),
+            )
+        else:
+            self.phases = (Phase("joint", self.net.groups, cfg.num_epochs),)
+        self.transform = OBS_TRANSFORMS[cfg.obs_transform]
+        self.num_updates = cfg.num_chunks * cfg.log_every
+        self.eval_steps = cfg.eval_steps or int(self.env_params.max_steps)
+        self.chunk = jax.jit(self._chunk)
+        self.train = jax.jit(self._train)
+        self.init = jax.jit(jax.vmap(self._init))
+
+    # ---------------------------------------------------------------- helpers
+    @property
+    def steps_per_update(self) -> int:
+        return self.cfg.batch_size
+
+    def _optimizer(self, hp: HParams) -> optax.GradientTransformation:
+        if self.cfg.optimizer == "adam":
+            scale = optax.scale_by_adam(eps=self.cfg.opt_eps)
+        else:
+            scale = optax.scale_by_rms(decay=self.cfg.rms_decay, eps=self.cfg.opt_eps, eps_in_sqrt=False)
+        return optax.chain(optax.clip_by_global_norm(hp.max_grad_norm), scale)
+
+    def _lr(self, hp: HParams, update: jax.Array) -> jax.Array:
+        if self.cfg.lr_schedule == "linear":
+            return hp.lr * (1.0 - update.astype(jnp.float32) / self.num_updates)
+        return hp.lr
+
+    def _prep_obs(self, stats: RunningStats, obs: jax.Array) -> jax.Array:
+        return stats.normalize(obs) if self.cfg.obs_norm else obs
+
+    def _to_env_action(self, action: jax.Array) -> jax.Array:
+        if isinstance(self.action_space, Box):
+            return jnp.clip(action, self.action_space.low, self.action_space.high)
+        return action
+
+    # ---------------------------------------------------------------- init
+    def _init(self, key: jax.Array, hp: HParams) -> TrainState:
+        k_net, k_env, k_terms, k_intr, k_run = jax.random.split(key, 5)
+        obs, env_state = self.venv.reset(k_env, self.env_params)
+        params = self.net.init(k_net, obs)
+        opt = self._optimizer(hp)
+        terms = {}
+        for t, k in zip(self.algo.loss_terms, jax.random.split(k_terms, max(1, len(self.algo.loss_terms)))):
+            own = t.init(k, self.net, obs)
+            terms[t.name] = (own, t.optimizer(hp).init(own))
+        intr, episodic = {}, {}
+        n_act = self.net.num_outputs
+        for m, k in zip(self.algo.intrinsic, jax.random.split(k_intr, max(1, len(self.algo.intrinsic)))):
+            intr[m.name] = m.init(k, obs, n_act)
+            episodic[m.name] = m.init_episodic(self.cfg.num_envs, obs, env_state)
+        obs_stats = RunningStats.create(obs.shape[1:])
+        if self.cfg.obs_norm:
+            obs_stats = obs_stats.update(obs.astype(jnp.float32))
+        return TrainState(
+            params=params, opt_state={g: opt.init(p) for g, p in params.items()}, terms=terms, intr=intr,
+            env_state=env_state, obs=obs, carry=self.net.initial_carry(self.cfg.num_envs),
+            reset=jnp.ones(self.cfg.num_envs, bool), episodic=episodic, obs_stats=obs_stats,
+            ret_stats=RunningStats.create(()), ret_acc=jnp.zeros(self.cfg.num_envs), key=k_run,
+            update=jnp.zeros((), jnp.int32),
+        )
+
+    # ---------------------------------------------------------------- rollout
+    def _rollout(self, state: TrainState, hp: HParams):
+        cfg, net = self.cfg, self.net
+        keep_next = bool(self.algo.intrinsic)
+
+        def step(carry, _):
+            s, key = carry
+            key, k_act, k_env = jax.random.split(key, 3)
+            obs_in = self._prep_obs(s.obs_stats, s.obs)
+            net_carry, out = net.apply(s.params, s.carry, obs_in, s.reset)
+            dist = net.dist(out.dist_params)
+            action = dist.sample(seed=k_act)
+            logp = dist.log_prob(action)
+            obs, env_state, reward, term, trunc, info = self.venv.step(
+                k_env, s.env_state, self._to_env_action(action), self.env_params
+            )
+            done = term | trunc
+            final_obs = info["final_obs"]
+            _, out_next = net.apply(s.params, net_carry, self._prep_obs(s.obs_stats, final_obs), jnp.zeros_like(done))
+            obs_stats = s.obs_stats.update(obs.astype(jnp.float32)) if cfg.obs_norm else s.obs_stats
+            # baselines-style reward scaling: running std of the discounted return
+            ret_acc = s.ret_acc * hp.gamma + reward
+            ret_stats = s.ret_stats.update(ret_acc) if cfg.reward_norm else s.ret_stats
+            r_train = jnp.clip(reward / jnp.sqrt(ret_stats.var + 1e-8), -10, 10) if cfg.reward_norm else reward
+            episodic, feats = dict(s.episodic), {}
+            tr = Transition(s.obs, action, final_obs, done, obs, env_state)
+            for m in self.algo.intrinsic:
+                episodic[m.name], feats[m.name] = m.on_step(s.intr[m.name], s.episodic[m.name], tr)
+            rec = dict(
+                obs=obs_in, action=action, logp=logp, value=out.value, next_value=out_next.value,
+                reward=r_train, ext_reward=reward, terminated=term, truncated=trunc, done=done,
+                reset=s.reset, episode=info["episode"], intrinsic=feats,
+            )
+            if keep_next:
+                rec["next_obs"] = final_obs
+                rec["raw_obs"] = s.obs
+            s = s.replace(
+                env_state=env_state, obs=obs, carry=net_carry, reset=done, episodic=episodic,
+                obs_stats=obs_stats, ret_stats=ret_stats, ret_acc=jnp.where(done, 0.0, ret_acc),
+            )
+            return (s, key), rec
+
+        carry0 = state.carry
+        (state, key), traj = jax.lax.scan(step, (state, state.key), None, length=cfg.num_steps)
+        traj["carry0"] = carry0
+        return state.replace(key=key), traj
+
+    # ---------------------------------------------------------------- losses
+    def _forward(self, params, batch, obs):
+        """Network outputs on a minibatch: flat ``[B]`` (feed-forward) or ``[T, n]`` sequences."""
+        if not self.net.recurrent:
+            return self.net.apply(params, self.net.initial_carry(obs.shape[0]), obs, batch["reset"])[1]
+
+        def step(c, x):
+            o, r = x
+            c, out = self.net.apply(params, c, o, r)
+            return c, out
+
+        return jax.lax.scan(step, batch["carry0"], (obs, batch["reset"]))[1]
+
+    def _loss(self, train_p, frozen_p, own, batch, hp, key, phase: Phase, update):
+        cfg = self.cfg
+        params = {**frozen_p, **train_p}
+        k_tr, k_terms = jax.random.split(key)
+        obs = self.transform(k_tr, batch["obs"])
+        out = self._forward(params, batch, obs)
+        dist = self.net.dist(out.dist_params)
+        logp = dist.log_prob(batch["action"])
+        entropy = dist.entropy().mean()
+        ratio = jnp.exp(logp - batch["logp"])
+        adv = batch["adv"]
+        if cfg.policy_loss == "clip":
+            pg = -jnp.minimum(ratio * adv, jnp.clip(ratio, 1 - hp.clip_eps, 1 + hp.clip_eps) * adv).mean()
+        else:
+            pg = -(logp * sg(adv)).mean()
+        v_err = (out.value - batch["ret"]) ** 2
+        if cfg.value_clip:
+            v_clip = batch["value"] + jnp.clip(out.value - batch["value"], -hp.vclip_eps, hp.vclip_eps)
+            v_err = jnp.maximum(v_err, (v_clip - batch["ret"]) ** 2)
+        v_loss = 0.5 * v_err.mean()
+        if phase.kind == "joint":
+            total = pg + hp.vf_coef * v_loss - hp.ent_coef * entropy
+        elif phase.kind == "policy":
+            total = pg - hp.ent_coef * entropy
+        else:
+            total = v_loss
+        metrics = {
+            "loss/policy": pg, "loss/value": v_loss, "loss/entropy": entropy,
+            "loss/approx_kl": ((ratio - 1) - jnp.log(ratio)).mean(),
+            "loss/clip_frac": (jnp.abs(ratio - 1) > hp.clip_eps).mean(),
+        }
+        fwd = lambda p: (lambda o: self._forward(p, batch, o))
+        for term, k in zip(self.algo.loss_terms, jax.random.split(k_terms, max(1, len(self.algo.loss_terms)))):
+            if phase.kind not in term.phases:
+                continue
+            ctx = LossContext(params, batch, out, dist, hp, k, fwd(params), self.net, update)
+            agent_term, _, m = term.loss(ctx, sg(own[term.name]))
+            sp, sout = sg(params), jax.tree_util.tree_map(sg, out)
+            ctx_own = LossContext(sp, batch, sout, self.net.dist(sout.dist_params), hp, k, fwd(sp), self.net, update)
+            _, own_term, _ = term.loss(ctx_own, own[term.name])
+            total = total + agent_term + own_term
+            metrics.update({f"{term.name}/{n}": v for n, v in m.items()})
+        return total, metrics
+
+    # ---------------------------------------------------------------- update
+    def _targets(self, params, traj, hp):
+        """Advantages and value targets for the whole rollout ``[T, N]``."""
+        if self.cfg.advantage == "gae":
+            return gae(traj["reward"], traj["value"], traj["next_value"], traj["terminated"], traj["done"],
+                       hp.gamma, hp.gae_lambda)
+        # V-trace with the current policy as target and the acting policy as behaviour
+        if self.net.recurrent:
+            out = self._forward(params, traj, traj["obs"])
+        else:
+            t, n = traj["done"].shape
+            flat = {"reset": traj["reset"].reshape(t * n)}
+            out = self._forward(params, flat, traj["obs"].reshape((t * n,) + traj["obs"].shape[2:]))
+            out = jax.tree_util.tree_map(lambda x: x.reshape((t, n) + x.shape[1:]), out)
+        logp = self.net.dist(out.dist_params).log_prob(traj["action"])
+        values = sg(out.value)
+        nxt = jnp.concatenate([values[1:], traj["next_value"][-1:]], 0)
+        nxt = jnp.where(traj["done"], traj["next_value"], nxt)
+        vs, pg_adv = vtrace(traj["reward"], values, nxt, traj["terminated"], traj["done"],
+                            sg(logp) - traj["logp"], hp.gamma, hp.gae_lambda)
+        return pg_adv, vs
+
+    def _minibatches(self, key, batch):
+        """Shuffle and split into ``num_minibatches``: over samples, or over envs if recurrent."""
+        m = self.cfg.num_minibatches
+        t, n = batch["done"].shape
+        if self.net.recurrent:
+            perm = jax.random.permutation(key, n)
+            def split(x, axis):
+                x = jnp.take(x, perm, axis=axis)
+                x = jnp.moveaxis(x, axis, 0).reshape((m, n // m) + x.shape[:axis] + x.shape[axis + 1:])
+                return jnp.moveaxis(x, 1, axis + 1)
+            seq = {k: split(v, 1) for k, v in batch.items() if k != "carry0"}
+            seq["carry0"] = jax.tree_util.tree_map(lambda c: split(c, 0), batch["carry0"])
+            return seq
+        perm = jax.random.permutation(key, t * n)
+        flat = {k: v.reshape((t * n,) + v.shape[2:])[perm] for k, v in batch.items() if k != "carry0"}
+        return jax.tree_util.tree_map(lambda x: x.reshape((m, -1) + x.shape[1:]), flat)
+
+    def _run_phase(self, phase: Phase, state: TrainState, traj, hp, key, update):
+        opt = self._optimizer(hp)
+        lr = self._lr(hp, update)
+        term_opts = {t.name: t.optimizer(hp) for t in self.algo.loss_terms}
+        grad_fn = jax.grad(self._loss, argnums=(0, 2), has_aux=True)
+
+        def epoch(carry, k):
+            params, opt_state, terms = carry
+            k_perm, k_mb = jax.random.split(k)
+            adv, ret = self._targets(params, traj, hp)
+            if self.cfg.norm_adv:
+                adv = (adv - adv.mean()) / (adv.std() + 1e-5)
+            batch = {k2: traj[k2] for k2 in ("obs", "action", "logp", "value", "reset", "done", "carry0")}
+            batch.update(adv=sg(adv), ret=sg(ret))
+            for name in ("raw_obs", "next_obs"):
+                if name in traj:
+                    batch[name] = traj[name]
+            mbs = self._minibatches(k_perm, batch)
+
+            def mb_step(carry, x):
+                params, opt_state, terms = carry
+                mb, k3 = x
+                train_p = {g: params[g] for g in phase.groups}
+                frozen = {g: sg(p) for g, p in params.items() if g not in phase.groups}
+                own = {n: v[0] for n, v in terms.items()}
+                (g_net, g_own), metrics = grad_fn(train_p, frozen, own, mb, hp, k3, phase, update)
+                params, opt_state = dict(params), dict(opt_state)
+                for g in phase.groups:
+                    upd, opt_state[g] = opt.update(g_net[g], opt_state[g], params[g])
+                    params[g] = optax.apply_updates(params[g], jax.tree_util.tree_map(lambda u: -lr * u, upd))
+                metrics[f"grad_norm/{phase.kind}"] = optax.global_norm(g_net)
+                new_terms = {}
+                for t in self.algo.loss_terms:
+                    p_own, s_own = terms[t.name]
+                    if phase.kind in t.phases and p_own is not None:
+                        upd, s_own = term_opts[t.name].update(g_own[t.name], s_own, p_own)
+                        p_own = optax.apply_updates(p_own, upd)
+                    new_terms[t.name] = (p_own, s_own)
+                return (params, opt_state, new_terms), metrics
+
+            keys = jax.random.split(k_mb, self.cfg.num_minibatches)
+            carry, metrics = jax.lax.scan(mb_step, (params, opt_state, terms), (mbs, keys))
+            return carry, jax.tree_util.tree_map(jnp.mean, metrics)
+
+        (params, opt_state, terms), metrics = jax.lax.scan(
+            epoch, (state.params, state.opt_state, state.terms), jax.random.split(key, phase.epochs)
+        )
+        return state.replace(params=params, opt_state=opt_state, terms=terms), jax.tree_util.tree_map(jnp.mean, metrics)
+
+    def update_step(self, state: TrainState, hp: HParams, update: jax.Array):
+        """One update of one run. ``update`` is the (unbatched) update index."""
+        state, traj = self._rollout(state, hp)
+        key, k_phase, k_intr = jax.random.split(state.key, 3)
+        state = state.replace(key=key)
+        reward = hp.ext_coef * traj["reward"]
+        metrics: dict[str, jax.Array] = {}
+        for m in self.algo.intrinsic:
+            r_int = m.reward(state.intr[m.name], traj)
+            reward = reward + hp.int_coef * r_int
+            metrics[f"{m.name}/reward"] = r_int.mean()
+        if self.cfg.reward_clip > 0:
+            reward = jnp.clip(reward, -self.cfg.reward_clip, self.cfg.reward_clip)
+        traj = {**traj, "reward": reward}
+        for phase, k in zip(self.phases, jax.random.split(k_phase, len(self.phases))):
+            run = lambda s, k=k, phase=phase: self._run_phase(phase, s, traj, hp, k, update)
+            if phase.every > 1:
+                zero = jax.eval_shape(lambda s: run(s)[1], state)
+                skip = lambda s: (s, jax.tree_util.tree_map(lambda z: jnp.full(z.shape, jnp.nan, z.dtype), zero))
+                state, m = jax.lax.cond(update % phase.every == 0, run, skip, state)
+            else:
+                state, m = run(state)
+            metrics.update(_phase_metrics(phase.kind, m))
+        intr = dict(state.intr)
+        for m, k in zip(self.algo.intrinsic, jax.random.split(k_intr, max(1, len(self.algo.intrinsic)))):
+            intr[m.name], mm = m.update(state.intr[m.name], traj, hp, k)
+            metrics.update({f"{m.name}/{n}": v for n, v in mm.items()})
+        ep = traj["episode"]
+        metrics.update({
+            "train/episode_return": _nanmean(ep["return"], ep["done"]),
+            "train/episode_length": _nanmean(ep["length"].astype(jnp.float32), ep["done"]),
+            "train/success": _nanmean(ep["success"].astype(jnp.float32), ep["done"]),
+            "train/episodes": ep["done"].sum().astype(jnp.float32),
+            "train/reward": traj["ext_reward"].mean(),
+        })
+        return state.replace(intr=intr, update=state.update + 1), metrics
+
+    # ---------------------------------------------------------------- evaluation
+    def evaluate(self, state: TrainState, venv: VecEnv, key: jax.Array) -> dict[str, jax.Array]:
+        """Stochastic policy on ``venv``'s levels; each env's first finished episode counts."""
+        n = venv.num_envs
+        k_reset, k_run = jax.random.split(key)
+        obs, env_state = venv.reset(k_reset, self.env_params)
+
+        def step(c, k):
+            obs, env_state, carry, reset, ret, length, succ, finished = c
+            k_act, k_env = jax.random.split(k)
+            carry, out = self.net.apply(state.params, carry, self._prep_obs(state.obs_stats, obs), reset)
+            action = self.net.dist(out.dist_params).sample(seed=k_act)
+            obs, env_state, _, term, trunc, info = venv.step(k_env, env_state, self._to_env_action(action), self.env_params)
+            ep = info["episode"]
+            first = ep["done"] & ~finished
+            ret = jnp.where(first, ep["return"], ret)
+            length = jnp.where(first, ep["length"].astype(jnp.float32), length)
+            succ = jnp.where(first, ep["success"].astype(jnp.float32), succ)
+            return (obs, env_state, carry, term | trunc, ret, length, succ, finished | ep["done"]), None
+
+        z = jnp.zeros(n)
+        init = (obs, env_state, self.net.initial_carry(n), jnp.ones(n, bool), z, z, z, jnp.zeros(n, bool))
+        (_, _, _, _, ret, length, succ, fin), _ = jax.lax.scan(step, init, jax.random.split(k_run, self.eval_steps))
+        return {"return": _nanmean(ret, fin), "length": _nanmean(length, fin), "success": _nanmean(succ, fin),
+                "episodes": fin.sum().astype(jnp.float32)}
+
+    def _evaluate_all(self, state: TrainState) -> dict[str, jax.Array]:
+        k_train, k_test = jax.random.split(jax.random.fold_in(state.key, 7))
+        out = {}
+        for (name, venv), k in zip(self.eval_envs.items(), (k_train, k_test)):
+            out.update({f"eval_{name}/{m}": v for m, v in self.evaluate(state, venv, k).items()})
+        return out
+
+    # ---------------------------------------------------------------- programs over runs
+    def _chunk(self, state: TrainState, hp: HParams, start: jax.Array):
+        """``log_every`` updates of every run, then an evaluation of every run."""
+        step = jax.vmap(self.update_step, in_axes=(0, 0, None))
+
+        def body(s, i):
+            return step(s, hp, start + i)
+
+        state, metrics = jax.lax.scan(body, state, jnp.arange(self.cfg.log_every))
+        return state, metrics, jax.vmap(self._evaluate_all)(state)
+
+    def _train(self, keys: jax.Array, hp: HParams):
+        """The whole run as one program: init, then every chunk. Metrics are ``[chunks, K, runs]``."""
+        state = jax.vmap(self._init)(keys, hp)
+
+        def body(s, c):
+            s, m, ev = self._chunk(s, hp, c * self.cfg.log_every)
+            return s, (m, ev)
+
+        state, (metrics, evals) = jax.lax.scan(body, state, jnp.arange(self.cfg.num_chunks))
+        return state, metrics, evals
+
+
+def run_keys(cfg: Config, num_runs: int | None = None) -> jax.Array:
+    """One PRNG key per run: run i uses seed ``cfg.seed + i``."""
+    n = cfg.num_seeds if num_runs is None else num_runs
+    return jax.vmap(jax.random.PRNGKey)(jnp.arange(cfg.seed, cfg.seed + n))
+
+
+def batch_hparams(cfg: Config, num_runs: int | None = None) -> HParams:
+    """The config's hyperparameters repeated for ``num_runs`` runs (leading axis)."""
+    n = cfg.num_seeds if num_runs is None else num_runs
+    hp = HParams.from_config(cfg)
+    return jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (n,) + x.shape), hp)

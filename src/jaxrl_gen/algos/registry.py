@@ -1,0 +1,117 @@
+"""Algorithm registry and up-front validation of a configuration (before anything compiles).
+
+An algorithm is a name, a set of configuration defaults (applied under the user's options) and a
+builder returning the :class:`~jaxrl_gen.algos.core.Algorithm` plug-ins (loss terms, intrinsic
+rewards). Later methods (DrAC, IDAAC, RIDE, ...) register here with :func:`register`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Any, Callable
+
+from jaxrl_gen.config import FIELDS, Config, ConfigError
+
+
+@dataclass(frozen=True)
+class AlgoSpec:
+    name: str
+    description: str
+    defaults: dict[str, Any] = field(default_factory=dict)
+    build: Callable[[Config], Any] | None = None
+
+
+ALGOS: dict[str, AlgoSpec] = {}
+
+
+def register(spec: AlgoSpec) -> None:
+    ALGOS[spec.name] = spec
+
+
+register(AlgoSpec("ppo", "PPO: clipped surrogate, GAE, value clipping, entropy bonus (discrete or continuous)"))
+register(AlgoSpec(
+    "ppo-lstm", "PPO with an LSTM core whose carry resets at episode starts (minibatches over envs)",
+    {"cell": "lstm"},
+))
+register(AlgoSpec(
+    "impala", "IMPALA-style actor-critic: V-trace targets (rho-bar = c-bar = 1), policy gradient, RMSProp, "
+    "one pass per rollout",
+    {"advantage": "vtrace", "policy_loss": "pg", "num_epochs": 1, "num_minibatches": 1, "optimizer": "rmsprop",
+     "value_clip": False, "norm_adv": False, "gae_lambda": 1.0, "lr": 1e-3, "max_grad_norm": 40.0,
+     "ent_coef": 0.01},
+))
+
+
+def get(name: str) -> AlgoSpec:
+    if name not in ALGOS:
+        from jaxrl_gen.envs.registry import unknown
+
+        raise ConfigError(str(unknown("algorithm", name, list(ALGOS))))
+    return ALGOS[name]
+
+
+def build_algorithm(cfg: Config):
+    from jaxrl_gen.algos.core import Algorithm
+
+    spec = get(cfg.algo)
+    return spec.build(cfg) if spec.build else Algorithm(name=spec.name)
+
+
+def validate(cfg: Config) -> None:
+    """Raise :class:`ConfigError` naming the valid choices for every bad setting."""
+    from jaxrl_gen.algos.plugins import OBS_TRANSFORMS
+    from jaxrl_gen.envs.registry import UnknownNameError, get_preset
+
+    get(cfg.algo)
+    try:
+        get_preset(cfg.env)
+    except UnknownNameError as e:
+        raise ConfigError(str(e)) from None
+    for name, f in FIELDS.items():
+        choices = f.metadata.get("choices")
+        if choices and getattr(cfg, name) not in choices:
+            raise ConfigError(f"option {name!r}: {getattr(cfg, name)!r} is not one of {', '.join(choices)}")
+    if cfg.obs_transform not in OBS_TRANSFORMS:
+        from jaxrl_gen.envs.registry import unknown
+
+        raise ConfigError(str(unknown("obs_transform", cfg.obs_transform, list(OBS_TRANSFORMS))))
+    for name in ("num_seeds", "num_envs", "num_steps", "total_steps", "num_epochs", "num_minibatches",
+                 "num_eval_envs", "log_every", "checkpoint_every", "rnn_size", "reset_ratio", "value_epochs",
+                 "value_every"):
+        if getattr(cfg, name) < 1:
+            raise ConfigError(f"option {name!r} must be >= 1, got {getattr(cfg, name)}")
+    if cfg.eval_steps < 0:
+        raise ConfigError(f"option 'eval_steps' must be >= 0, got {cfg.eval_steps}")
+    if any(h < 1 for h in cfg.hidden):
+        raise ConfigError(f"option 'hidden' must hold positive sizes, got {cfg.hidden}")
+    if cfg.cell != "none":
+        if cfg.num_envs % cfg.num_minibatches:
+            raise ConfigError(
+                f"recurrent minibatches split the envs: num_envs={cfg.num_envs} is not divisible by "
+                f"num_minibatches={cfg.num_minibatches}")
+    elif cfg.batch_size % cfg.num_minibatches:
+        raise ConfigError(
+            f"num_envs * num_steps = {cfg.batch_size} is not divisible by num_minibatches={cfg.num_minibatches}")
+    if cfg.total_steps < cfg.batch_size:
+        raise ConfigError(
+            f"total_steps={cfg.total_steps} is less than one update (num_envs * num_steps = {cfg.batch_size})")
+    for k, v in cfg.env_options.items():
+        if not isinstance(k, str):
+            raise ConfigError(f"env_options keys must be names, got {k!r}")
+    try:
+        from jaxrl_gen.envs.registry import make
+
+        make(cfg.env, **cfg.env_options)
+    except UnknownNameError as e:
+        raise ConfigError(str(e)) from None
+    except (TypeError, ValueError) as e:
+        raise ConfigError(f"environment {cfg.env!r}: {e}") from None
+
+
+def config_for(algo: str, options: dict[str, Any] | None = None) -> Config:
+    """The defaults, then the algorithm's defaults, then ``options``."""
+    from jaxrl_gen.config import build
+
+    spec = get(algo)
+    cfg = build({**spec.defaults, "algo": algo})
+    return build(options or {}, cfg)

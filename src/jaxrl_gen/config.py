@@ -1,0 +1,214 @@
+"""Run configuration: one flat dataclass, so that the CLI, TOML/YAML config files and sweeps all
+name options the same way.
+
+Fields marked ``traced`` become :class:`HParams`, a pytree passed *into* the compiled program,
+so a sweep can vmap over them without recompiling. All other fields are static: they fix shapes
+or program structure (sizes, network, algorithm variant) and a change means a new compile.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import jax.numpy as jnp
+from flax import struct
+
+
+class ConfigError(ValueError):
+    """Bad user input; the CLI prints it and exits with code 2 before anything compiles."""
+
+
+def _f(default: Any, help: str, traced: bool = False, choices: tuple[str, ...] | None = None, **kw: Any):
+    meta = {"help": help, "traced": traced, "choices": choices}
+    if isinstance(default, (dict, list)):
+        return field(default_factory=lambda d=default: type(d)(d), metadata=meta)
+    return field(default=default, metadata=meta, **kw)
+
+
+@dataclass
+class Config:
+    # what to run
+    algo: str = _f("ppo", "algorithm (see --help for the list)")
+    env: str = _f("gridnav", "environment preset name or alias")
+    env_options: dict = _f({}, "overrides of the env preset's static/param fields, e.g. {size = 6}")
+    seed: int = _f(0, "base seed; seed i of --num-seeds K uses seed + i")
+    num_seeds: int = _f(1, "independent runs vmapped in one program")
+    # sizes (static)
+    num_envs: int = _f(16, "parallel training environments per run")
+    num_steps: int = _f(32, "rollout length T per update")
+    total_steps: int = _f(60_000, "environment steps per run")
+    num_epochs: int = _f(4, "epochs over each rollout (policy phase for separate nets)")
+    num_minibatches: int = _f(4, "minibatches per epoch")
+    # levels (Procgen protocol)
+    num_levels: int = _f(-1, "training levels (0 = full distribution, -1 = the preset's default)")
+    start_level: int = _f(-1, "first training level (-1 = the preset's default)")
+    test_levels: str = _f("preset", "held-out levels", choices=("preset", "full", "disjoint"))
+    reset_ratio: int = _f(1, "1 = reset every finished env in the same step; r > 1 = optimistic reset "
+                          "generating ceil(num_envs / r) new levels per step")
+    # network (static)
+    torso: str = _f("mlp", "network torso", choices=("mlp", "minigrid", "impala"))
+    hidden: list = _f([64, 64], "hidden layer sizes of the torso's dense part")
+    activation: str = _f("tanh", "MLP activation", choices=("tanh", "relu", "elu"))
+    cell: str = _f("none", "recurrent core; its carry resets at episode starts", choices=("none", "lstm", "gru"))
+    rnn_size: int = _f(128, "recurrent core width")
+    separate_value: bool = _f(False, "separate policy and value networks with their own optimisers")
+    value_epochs: int = _f(1, "value-phase epochs (separate_value only)")
+    value_every: int = _f(1, "run the value phase every N updates (separate_value only)")
+    # estimator / loss structure (static)
+    advantage: str = _f("gae", "advantage estimator (V-trace is recomputed each epoch with the current policy)",
+                        choices=("gae", "vtrace"))
+    policy_loss: str = _f("clip", "clipped surrogate (PPO) or plain policy gradient (A2C/IMPALA)",
+                          choices=("clip", "pg"))
+    value_clip: bool = _f(True, "clip the value loss around the rollout values")
+    norm_adv: bool = _f(True, "normalise advantages over the rollout")
+    obs_norm: bool = _f(False, "normalise observations with running statistics")
+    reward_norm: bool = _f(False, "divide rewards by the running std of the discounted return")
+    reward_clip: float = _f(0.0, "clip the summed (extrinsic + intrinsic) reward to [-c, c]; 0 = off")
+    obs_transform: str = _f("none", "observation transform applied inside the loss (data augmentation)")
+    optimizer: str = _f("adam", "optimiser", choices=("adam", "rmsprop"))
+    opt_eps: float = _f(1e-5, "optimiser epsilon")
+    rms_decay: float = _f(0.99, "RMSProp decay (alpha)")
+    lr_schedule: str = _f("constant", "learning-rate schedule", choices=("constant", "linear"))
+    # traced hyperparameters (vmappable)
+    lr: float = _f(2.5e-3, "learning rate", traced=True)
+    gamma: float = _f(0.99, "discount", traced=True)
+    gae_lambda: float = _f(0.95, "GAE lambda (V-trace lambda when advantage=vtrace)", traced=True)
+    clip_eps: float = _f(0.2, "PPO ratio clip", traced=True)
+    vclip_eps: float = _f(0.2, "value clip", traced=True)
+    vf_coef: float = _f(0.5, "value loss coefficient", traced=True)
+    ent_coef: float = _f(0.01, "entropy bonus coefficient", traced=True)
+    max_grad_norm: float = _f(0.5, "global gradient-norm clip", traced=True)
+    ext_coef: float = _f(1.0, "extrinsic reward coefficient (0 = exploration only)", traced=True)
+    int_coef: float = _f(0.0, "intrinsic reward coefficient", traced=True)
+    coefs: dict = _f({}, "algorithm-specific traced coefficients, e.g. {aug_coef = 0.1}")
+    # evaluation and logging (static)
+    num_eval_envs: int = _f(16, "environments per evaluation (train levels and held-out levels)")
+    eval_steps: int = _f(0, "steps per evaluation (0 = the env's max_steps); first episode per env counts")
+    log_every: int = _f(10, "updates per compiled chunk: metrics, evaluation and progress between chunks")
+    checkpoint_every: int = _f(1, "chunks between checkpoints")
+    out: str = _f("", "run directory (default: runs/<env>-<algo>-<time>)")
+
+    # ------------------------------------------------------------------------------------
+    @property
+    def batch_size(self) -> int:
+        return self.num_envs * self.num_steps
+
+    @property
+    def num_updates(self) -> int:
+        return max(1, self.total_steps // self.batch_size)
+
+    @property
+    def num_chunks(self) -> int:
+        return math.ceil(self.num_updates / self.log_every)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+    def replace(self, **kw: Any) -> "Config":
+        return dataclasses.replace(self, **kw)
+
+
+FIELDS = {f.name: f for f in dataclasses.fields(Config)}
+TRACED = tuple(n for n, f in FIELDS.items() if f.metadata["traced"])
+
+
+@struct.dataclass
+class HParams:
+    """Traced hyperparameters of one run (leading axis = runs when vmapped)."""
+
+    lr: jnp.ndarray
+    gamma: jnp.ndarray
+    gae_lambda: jnp.ndarray
+    clip_eps: jnp.ndarray
+    vclip_eps: jnp.ndarray
+    vf_coef: jnp.ndarray
+    ent_coef: jnp.ndarray
+    max_grad_norm: jnp.ndarray
+    ext_coef: jnp.ndarray
+    int_coef: jnp.ndarray
+    coefs: dict
+
+    @classmethod
+    def from_config(cls, cfg: Config) -> "HParams":
+        vals = {n: jnp.asarray(getattr(cfg, n), jnp.float32) for n in TRACED if n != "coefs"}
+        return cls(coefs={k: jnp.asarray(v, jnp.float32) for k, v in cfg.coefs.items()}, **vals)
+
+
+def coerce(name: str, value: Any) -> Any:
+    """Convert ``value`` (e.g. a command-line string) to the type of field ``name``."""
+    if name not in FIELDS:
+        from jaxrl_gen.envs.registry import unknown
+
+        raise ConfigError(str(unknown("option", name, list(FIELDS))))
+    default = Config().__getattribute__(name)
+    if isinstance(value, str) and not isinstance(default, str):
+        try:
+            if isinstance(default, bool):
+                low = value.lower()
+                if low not in ("true", "false", "1", "0", "yes", "no"):
+                    raise ValueError(value)
+                return low in ("true", "1", "yes")
+            if isinstance(default, (dict, list)):
+                return json.loads(value) if value.strip()[:1] in "{[" else _kv_dict(value)
+            return type(default)(float(value)) if isinstance(default, int) else type(default)(value)
+        except (ValueError, json.JSONDecodeError) as e:
+            raise ConfigError(f"option {name!r}: cannot read {value!r} as {type(default).__name__}") from e
+    if isinstance(default, bool) and not isinstance(value, bool):
+        raise ConfigError(f"option {name!r} must be true or false, got {value!r}")
+    if isinstance(default, (int, float)) and not isinstance(default, bool):
+        if not isinstance(value, (int, float)) or isinstance(value, bool):
+            raise ConfigError(f"option {name!r} must be a number, got {value!r}")
+        if isinstance(default, int) and float(value) != int(value):
+            raise ConfigError(f"option {name!r} must be an integer, got {value!r}")
+        return type(default)(value)
+    if isinstance(default, (dict, list)) and not isinstance(value, type(default)):
+        raise ConfigError(f"option {name!r} must be a {type(default).__name__}, got {value!r}")
+    if isinstance(default, str) and not isinstance(value, str):
+        raise ConfigError(f"option {name!r} must be a string, got {value!r}")
+    return value
+
+
+def _kv_dict(text: str) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for part in filter(None, (p.strip() for p in text.split(","))):
+        if "=" not in part:
+            raise ValueError(part)
+        k, v = part.split("=", 1)
+        try:
+            out[k.strip()] = json.loads(v)
+        except json.JSONDecodeError:
+            out[k.strip()] = v.strip()
+    return out
+
+
+def load_file(path: str | Path) -> dict[str, Any]:
+    """Read a TOML or YAML config file into a dict of options (not yet validated)."""
+    path = Path(path)
+    if not path.exists():
+        raise ConfigError(f"config file not found: {path}")
+    if path.suffix == ".toml":
+        import tomllib
+
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+    elif path.suffix in (".yaml", ".yml"):
+        import yaml
+
+        data = yaml.safe_load(path.read_text()) or {}
+    else:
+        raise ConfigError(f"config file must end in .toml, .yaml or .yml: {path}")
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: expected a table of options")
+    return data
+
+
+def build(options: dict[str, Any], base: Config | None = None) -> Config:
+    """Apply ``options`` to ``base`` (default: the defaults), coercing and validating each."""
+    cfg = base or Config()
+    kw = {k.replace("-", "_"): v for k, v in options.items()}
+    return cfg.replace(**{k: coerce(k, v) for k, v in kw.items()})

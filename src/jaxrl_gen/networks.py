@@ -1,0 +1,234 @@
+"""Actor-critic networks: torsos (MLP, MiniGrid conv, IMPALA ResNet), categorical and
+diagonal-Gaussian heads (distrax), optional recurrent core, shared or separate policy/value nets.
+
+Every network exposes one signature, used by rollouts and losses alike::
+
+    carry, out = net.apply(params, carry, obs, reset)
+
+``obs`` has a leading batch axis; ``reset`` (bool, batch) says "this observation starts an
+episode" and zeroes the recurrent carry first. ``out`` is a :class:`NetOutput`. Parameters are a
+dict of *groups* (``{"agent": ...}`` for a shared net, ``{"policy": ..., "value": ...}`` for
+separate ones); each group gets its own optimiser in the training core.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any, Callable, Sequence
+
+import distrax
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from jaxrl_gen.envs.spaces import Box, Discrete
+
+TORSOS = ("mlp", "minigrid", "impala")
+CELLS = ("none", "lstm", "gru")
+
+
+@struct.dataclass
+class NetOutput:
+    """Policy-distribution parameters, value and the policy features (for auxiliary losses)."""
+
+    dist_params: Any
+    value: jax.Array
+    features: jax.Array
+
+
+def _ortho(scale: float) -> Callable:
+    return nn.initializers.orthogonal(scale)
+
+
+class MLPTorso(nn.Module):
+    hidden: Sequence[int] = (64, 64)
+    activation: str = "tanh"
+
+    @nn.compact
+    def __call__(self, x):
+        x = x.reshape((x.shape[0], -1)).astype(jnp.float32)
+        act = getattr(nn, self.activation)
+        for h in self.hidden:
+            x = act(nn.Dense(h, kernel_init=_ortho(np.sqrt(2)))(x))
+        return x
+
+
+class MiniGridTorso(nn.Module):
+    """RIDE's MiniGrid conv stack: 3 x [conv 3x3 stride 2, ELU], then dense layers."""
+
+    channels: Sequence[int] = (32, 32, 32)
+    hidden: Sequence[int] = (256,)
+    scale: float = 1.0
+
+    @nn.compact
+    def __call__(self, x):
+        x = x.astype(jnp.float32) * self.scale
+        for c in self.channels:
+            x = nn.elu(nn.Conv(c, (3, 3), strides=(2, 2), padding=1, kernel_init=_ortho(np.sqrt(2)))(x))
+        x = x.reshape((x.shape[0], -1))
+        for h in self.hidden:
+            x = nn.relu(nn.Dense(h, kernel_init=_ortho(np.sqrt(2)))(x))
+        return x
+
+
+class ResBlock(nn.Module):
+    channels: int
+
+    @nn.compact
+    def __call__(self, x):
+        y = nn.Conv(self.channels, (3, 3), padding="SAME", kernel_init=nn.initializers.xavier_uniform())(nn.relu(x))
+        y = nn.Conv(self.channels, (3, 3), padding="SAME", kernel_init=nn.initializers.xavier_uniform())(nn.relu(y))
+        return x + y
+
+
+class ImpalaTorso(nn.Module):
+    """IMPALA ResNet as in the DrAC/IDAAC code: stages [16, 32, 32], each conv + maxpool + 2 blocks,
+    then ReLU -> Dense(256) -> ReLU. Images are scaled by ``scale`` (1/255 for uint8 pixels)."""
+
+    channels: Sequence[int] = (16, 32, 32)
+    hidden: int = 256
+    scale: float = 1.0 / 255.0
+
+    @nn.compact
+    def __call__(self, x):
+        x = x.astype(jnp.float32) * self.scale
+        for c in self.channels:
+            x = nn.Conv(c, (3, 3), padding="SAME", kernel_init=nn.initializers.xavier_uniform())(x)
+            x = nn.max_pool(x, (3, 3), strides=(2, 2), padding="SAME")
+            x = ResBlock(c)(x)
+            x = ResBlock(c)(x)
+        x = nn.relu(x.reshape((x.shape[0], -1)))
+        return nn.relu(nn.Dense(self.hidden, kernel_init=_ortho(np.sqrt(2)))(x))
+
+
+def make_torso(name: str, hidden: Sequence[int], activation: str, obs_scale: float | None) -> nn.Module:
+    if name == "mlp":
+        return MLPTorso(tuple(hidden), activation)
+    if name == "minigrid":
+        return MiniGridTorso(hidden=tuple(hidden), scale=1.0 if obs_scale is None else obs_scale)
+    if name == "impala":
+        return ImpalaTorso(hidden=hidden[-1] if hidden else 256, scale=1 / 255 if obs_scale is None else obs_scale)
+    raise ValueError(f"unknown torso {name!r}; valid: {', '.join(TORSOS)}")
+
+
+class Recurrent(nn.Module):
+    """One LSTM/GRU cell whose carry is zeroed where ``reset`` is true."""
+
+    cell: str
+    size: int
+
+    @nn.compact
+    def __call__(self, carry, x, reset):
+        carry = jax.tree_util.tree_map(lambda c: jnp.where(reset[:, None], 0.0, c), carry)
+        cls = nn.OptimizedLSTMCell if self.cell == "lstm" else nn.GRUCell
+        return cls(self.size)(carry, x)
+
+
+def zero_carry(cell: str, batch: int, size: int) -> Any:
+    if cell == "none":
+        return ()
+    if cell == "lstm":
+        return (jnp.zeros((batch, size)), jnp.zeros((batch, size)))
+    return jnp.zeros((batch, size))
+
+
+class PolicyHead(nn.Module):
+    num_outputs: int
+    continuous: bool
+
+    @nn.compact
+    def __call__(self, h):
+        out = nn.Dense(self.num_outputs, kernel_init=_ortho(0.01))(h)
+        if self.continuous:
+            log_std = self.param("log_std", nn.initializers.zeros, (self.num_outputs,))
+            return (out, jnp.broadcast_to(log_std, out.shape))
+        return out
+
+
+class Body(nn.Module):
+    """torso -> optional recurrent core -> (features, policy params and/or value)."""
+
+    torso: nn.Module
+    cell: str
+    rnn_size: int
+    num_outputs: int
+    continuous: bool
+    policy: bool = True
+    value: bool = True
+
+    @nn.compact
+    def __call__(self, carry, obs, reset):
+        h = self.torso(obs)
+        if self.cell != "none":
+            carry, h = Recurrent(self.cell, self.rnn_size)(carry, h, reset)
+        pi = PolicyHead(self.num_outputs, self.continuous)(h) if self.policy else None
+        v = nn.Dense(1, kernel_init=_ortho(1.0))(h)[:, 0] if self.value else None
+        return carry, pi, v, h
+
+
+@dataclass(frozen=True)
+class NetConfig:
+    torso: str = "mlp"
+    hidden: tuple[int, ...] = (64, 64)
+    activation: str = "tanh"
+    cell: str = "none"
+    rnn_size: int = 128
+    separate: bool = False
+    obs_scale: float | None = None
+
+
+class ActorCritic:
+    """Shared or separate actor-critic over any torso; see the module docstring."""
+
+    def __init__(self, cfg: NetConfig, action_space: Discrete | Box):
+        if cfg.cell not in CELLS:
+            raise ValueError(f"unknown recurrent cell {cfg.cell!r}; valid: {', '.join(CELLS)}")
+        self.cfg = cfg
+        self.continuous = isinstance(action_space, Box)
+        self.num_outputs = int(np.prod(action_space.shape)) if self.continuous else action_space.n
+        self.action_space = action_space
+        mk = lambda **kw: Body(
+            make_torso(cfg.torso, cfg.hidden, cfg.activation, cfg.obs_scale), cfg.cell, cfg.rnn_size,
+            self.num_outputs, self.continuous, **kw,
+        )
+        if cfg.separate:
+            self.modules = {"policy": mk(value=False), "value": mk(policy=False)}
+        else:
+            self.modules = {"agent": mk()}
+
+    @property
+    def groups(self) -> tuple[str, ...]:
+        return tuple(self.modules)
+
+    @property
+    def recurrent(self) -> bool:
+        return self.cfg.cell != "none"
+
+    def initial_carry(self, batch: int) -> dict[str, Any]:
+        return {g: zero_carry(self.cfg.cell, batch, self.cfg.rnn_size) for g in self.modules}
+
+    def init(self, key: jax.Array, obs: jax.Array) -> dict[str, Any]:
+        """``obs``: a batch of example observations."""
+        keys = jax.random.split(key, len(self.modules))
+        carry = self.initial_carry(obs.shape[0])
+        reset = jnp.zeros(obs.shape[0], bool)
+        return {g: m.init(k, carry[g], obs, reset) for (g, m), k in zip(self.modules.items(), keys)}
+
+    def apply(self, params, carry, obs, reset) -> tuple[dict[str, Any], NetOutput]:
+        new_carry, outs = {}, {}
+        for g, m in self.modules.items():
+            new_carry[g], *outs[g] = m.apply(params[g], carry[g], obs, reset)
+        if self.cfg.separate:
+            pi, _, h = outs["policy"]
+            v = outs["value"][1]
+        else:
+            pi, v, h = outs["agent"]
+        return new_carry, NetOutput(pi, v, h)
+
+    def dist(self, dist_params) -> distrax.Distribution:
+        if self.continuous:
+            mean, log_std = dist_params
+            return distrax.MultivariateNormalDiag(mean, jnp.exp(log_std))
+        return distrax.Categorical(logits=dist_params)
