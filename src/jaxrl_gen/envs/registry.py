@@ -40,6 +40,9 @@ from jaxrl_gen.envs.wrappers import LevelSet
 FAMILIES: dict[str, str] = {
     "gridnav": "jaxrl_gen.envs.gridnav:GridNav",
     "pointmass": "jaxrl_gen.envs.gridnav:PointMass",
+    "procgen-maze": "jaxrl_gen.envs.procgen.maze:Maze",
+    "procgen-heist": "jaxrl_gen.envs.procgen.heist:Heist",
+    "procgen-longmaze": "jaxrl_gen.envs.procgen.longmaze:LongMaze",
 }
 
 
