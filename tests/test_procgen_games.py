@@ -11,7 +11,7 @@ import pytest
 from jaxrl_gen.envs import registry
 from jaxrl_gen.envs.procgen import Heist, LongMaze, Maze, make_theme, solver
 from jaxrl_gen.envs.procgen import themes as th
-from jaxrl_gen.envs.wrappers import AutoReset, LevelSet
+from jaxrl_gen.envs.wrappers import LevelSet
 
 NUM = 24  # levels per game checked in bulk
 GAMES = ["maze", "heist", "longmaze"]
@@ -74,8 +74,14 @@ def test_observations_are_uint8_64x64x3(name):
     space = g.env.observation_space(g.params)
     assert space.shape == (64, 64, 3) and space.dtype == jnp.uint8
     assert g.env.action_space(g.params).n == 15
-    big = g.render(g.state(0), g.state(0).theme, size=128)
-    assert big.shape == (128, 128, 3) and big.dtype == jnp.uint8
+    if name == "maze":  # a larger resolution for videos (one extra compile, so one game only)
+        big = g.render(g.state(0), g.state(0).theme, size=128)
+        assert big.shape == (128, 128, 3) and big.dtype == jnp.uint8
+        # the same scene: the agent's colour shows up about four times as often
+        agent = np.asarray(g.env.renderer.atlas).reshape(th.NUM_PALETTES, th.NUM_TILES, -1, 4)
+        colour = agent[int(g.state(0).theme.palette), th.AGENT_L, 8 * 16 + 9, :3]
+        count = lambda img: np.all(np.asarray(img) == colour, axis=-1).sum()
+        assert 2.5 < count(big) / max(count(g.obs[0]), 1) < 6
 
 
 @pytest.mark.parametrize("name", GAMES)
@@ -147,11 +153,11 @@ def test_themes_are_drawn_independently_of_the_layout(name):
     themes = {(int(b), int(p)) for b, p in zip(g.states.theme.background, g.states.theme.palette)}
     assert len(themes) > NUM // 2
     no_bg = g.params.replace(use_backgrounds=False, restrict_themes=True)
-    _, plain = g.reset(jnp.arange(4, dtype=jnp.int32), no_bg)
+    _, plain = g.reset(jnp.arange(NUM, dtype=jnp.int32), no_bg)
     assert np.all(np.asarray(plain.theme.background) == 0) and np.all(np.asarray(plain.theme.palette) == 0)
     # the layout does not depend on the theme options
     layout = lambda s: s.tiles if name == "heist" else s.free
-    assert np.array_equal(layout(plain), layout(g.states)[:4])
+    assert np.array_equal(layout(plain), layout(g.states))
 
 
 @pytest.mark.parametrize("name", GAMES)
@@ -233,15 +239,12 @@ def test_train_and_test_level_sets(name):
     assert (train.num_levels, train.start_level) == (200, 0) and test.num_levels == 0
     assert params.max_steps == (1000 if name == "heist" else 500)
     g = compiled(name)
-    wrapped = AutoReset(g.env, LevelSet(num_levels=5, start_level=10))
-    keys = jax.random.split(jax.random.PRNGKey(0), 64)
-    obs, states = jax.jit(jax.vmap(wrapped.reset, in_axes=(0, None)))(keys, g.params)
-    levels = np.asarray(states.level)
-    assert set(levels.tolist()) == set(range(10, 15))
+    levels = LevelSet(num_levels=5, start_level=10).sample(jax.random.PRNGKey(0), (NUM,))
+    obs, states = g.reset(levels, g.params)
+    assert set(np.asarray(states.level).tolist()) == set(range(10, 15))
     # a level drawn from the set is exactly the level of that seed
-    i = int(np.argmax(levels == 12))
-    ref_obs, _ = g.env.reset_to_level(jnp.int32(12), g.params)
-    assert np.array_equal(obs[i], ref_obs)
+    i = int(np.argmax(np.asarray(levels) == 12))
+    assert np.array_equal(obs[i], g.obs[12])
     full = LevelSet(0, 0).sample(jax.random.PRNGKey(1), (1000,))
     assert np.asarray(full).max() > 10**8
 
@@ -254,11 +257,21 @@ def _bbox(mask: np.ndarray) -> tuple[int, int, int, int]:
     return rows[0], rows[-1], cols[0], cols[-1]
 
 
+_LAYOUTS: dict[str, tuple[np.ndarray, ...]] = {}
+
+
+def maze_layouts(mode: str) -> tuple[np.ndarray, ...]:
+    """(free, start, goal) of Maze levels 0..399."""
+    if mode not in _LAYOUTS:
+        env = Maze(mode)
+        gen = jax.jit(jax.vmap(lambda l: env.generate(jax.random.PRNGKey(l))))
+        _LAYOUTS[mode] = jax.tree_util.tree_map(np.asarray, gen(jnp.arange(400)))
+    return _LAYOUTS[mode]
+
+
 @pytest.mark.parametrize("mode,world", [("easy", 15), ("hard", 25)])
 def test_maze_sizes_centring_start_and_cheese(mode, world):
-    env = Maze(mode)
-    gen = jax.jit(jax.vmap(lambda l: env.generate(jax.random.PRNGKey(l))))
-    free, start, goal = jax.tree_util.tree_map(np.asarray, gen(jnp.arange(200)))
+    free, start, goal = maze_layouts(mode)
     sizes = set()
     for f, s, gl in zip(free, start, goal):
         r0, r1, c0, c1 = _bbox(f)
@@ -279,9 +292,7 @@ def reach_all(free: np.ndarray, start) -> bool:
 
 
 def test_maze_cheese_is_uniform_over_free_cells():
-    env = Maze("easy")
-    gen = jax.jit(jax.vmap(lambda l: env.generate(jax.random.PRNGKey(l))))
-    _, start, goal = jax.tree_util.tree_map(np.asarray, gen(jnp.arange(400)))
+    _, start, goal = maze_layouts("easy")
     # a k x k-node maze has k^2 - 1 free node cells besides the start and k^2 - 1 corridor cells;
     # the start is a node, so a cheese whose parity differs from it is on a corridor
     on_corridor = [bool((g % 2 != s % 2).any()) for g, s in zip(goal, start)]
