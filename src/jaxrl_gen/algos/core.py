@@ -99,6 +99,10 @@ class TrainState:
     update: jax.Array
 
 
+def _global_norm(tree: Any) -> jax.Array:
+    return jnp.sqrt(sum(jnp.sum(jnp.square(x)) for x in jax.tree_util.tree_leaves(tree)))
+
+
 def _nanmean(x: jax.Array, mask: jax.Array) -> jax.Array:
     n = mask.sum()
     return jnp.where(n > 0, jnp.where(mask, x, 0.0).sum() / jnp.maximum(n, 1), jnp.nan)
@@ -133,10 +137,6 @@ class Trainer:
             self.venv = OptimisticVecEnv(stats, cfg.num_envs, self.train_levels, cfg.reset_ratio)
         else:
             self.venv = VecEnv(AutoReset(stats, self.train_levels), cfg.num_envs)
-        self.eval_envs = {
-            "train": VecEnv(AutoReset(stats, self.train_levels), cfg.num_eval_envs),
-            "test": VecEnv(AutoReset(stats, self.test_levels), cfg.num_eval_envs),
-        }
         self.action_space = self.env.action_space(self.env_params)
         self.obs_space = self.env.observation_space(self.env_params)
         self.net = ActorCritic(
@@ -381,7 +381,7 @@ class Trainer:
                 for g in phase.groups:
                     upd, opt_state[g] = opt.update(g_net[g], opt_state[g], params[g])
                     params[g] = optax.apply_updates(params[g], jax.tree_util.tree_map(lambda u: -lr * u, upd))
-                metrics[f"grad_norm/{phase.kind}"] = optax.global_norm(g_net)
+                metrics[f"grad_norm/{phase.kind}"] = _global_norm(g_net)
                 new_terms = {}
                 for t in self.algo.loss_terms:
                     p_own, s_own = terms[t.name]
@@ -438,37 +438,39 @@ class Trainer:
         return state.replace(intr=intr, update=state.update + 1), metrics
 
     # ---------------------------------------------------------------- evaluation
-    def evaluate(self, state: TrainState, venv: VecEnv, key: jax.Array) -> dict[str, jax.Array]:
-        """Stochastic policy on ``venv``'s levels; each env's first finished episode counts."""
-        n = venv.num_envs
-        k_reset, k_run = jax.random.split(key)
-        obs, env_state = venv.reset(k_reset, self.env_params)
+    def evaluate(self, state: TrainState, levels: jax.Array, key: jax.Array) -> dict[str, jax.Array]:
+        """Stochastic policy, one episode on each of ``levels`` (``[E]`` level seeds), at most
+        ``eval_steps`` steps; returns the mean return, length and success of finished episodes."""
+        env, n = self.env, levels.shape[0]
+        obs, env_state = jax.vmap(env.reset_to_level, in_axes=(0, None))(levels, self.env_params)
+        step_env = jax.vmap(env.step, in_axes=(0, 0, 0, None))
 
         def step(c, k):
-            obs, env_state, carry, reset, ret, length, succ, finished = c
+            obs, env_state, carry, ret, length, succ, finished = c
             k_act, k_env = jax.random.split(k)
-            carry, out = self.net.apply(state.params, carry, self._prep_obs(state.obs_stats, obs), reset)
+            carry, out = self.net.apply(state.params, carry, self._prep_obs(state.obs_stats, obs), jnp.zeros(n, bool))
             action = self.net.dist(out.dist_params).sample(seed=k_act)
-            obs, env_state, _, term, trunc, info = venv.step(k_env, env_state, self._to_env_action(action), self.env_params)
-            ep = info["episode"]
-            first = ep["done"] & ~finished
-            ret = jnp.where(first, ep["return"], ret)
-            length = jnp.where(first, ep["length"].astype(jnp.float32), length)
-            succ = jnp.where(first, ep["success"].astype(jnp.float32), succ)
-            return (obs, env_state, carry, term | trunc, ret, length, succ, finished | ep["done"]), None
+            obs, env_state, reward, term, trunc, info = step_env(
+                jax.random.split(k_env, n), env_state, self._to_env_action(action), self.env_params)
+            live = ~finished
+            ret = ret + jnp.where(live, reward, 0.0)
+            length = length + live
+            succ = jnp.where(live & (term | trunc), info["success"].astype(jnp.float32), succ)
+            return (obs, env_state, carry, ret, length, succ, finished | term | trunc), None
 
         z = jnp.zeros(n)
-        init = (obs, env_state, self.net.initial_carry(n), jnp.ones(n, bool), z, z, z, jnp.zeros(n, bool))
-        (_, _, _, _, ret, length, succ, fin), _ = jax.lax.scan(step, init, jax.random.split(k_run, self.eval_steps))
+        init = (obs, env_state, self.net.initial_carry(n), z, z, z, jnp.zeros(n, bool))
+        (_, _, _, ret, length, succ, fin), _ = jax.lax.scan(step, init, jax.random.split(key, self.eval_steps))
         return {"return": _nanmean(ret, fin), "length": _nanmean(length, fin), "success": _nanmean(succ, fin),
                 "episodes": fin.sum().astype(jnp.float32)}
 
     def _evaluate_all(self, state: TrainState) -> dict[str, jax.Array]:
-        k_train, k_test = jax.random.split(jax.random.fold_in(state.key, 7))
-        out = {}
-        for (name, venv), k in zip(self.eval_envs.items(), (k_train, k_test)):
-            out.update({f"eval_{name}/{m}": v for m, v in self.evaluate(state, venv, k).items()})
-        return out
+        """Evaluation on the training levels and on the held-out levels (one compiled pass)."""
+        k_train, k_test, k_run = jax.random.split(jax.random.fold_in(state.key, 7), 3)
+        n = self.cfg.num_eval_envs
+        levels = jnp.stack([self.train_levels.sample(k_train, (n,)), self.test_levels.sample(k_test, (n,))])
+        res = jax.vmap(self.evaluate, in_axes=(None, 0, 0))(state, levels, jax.random.split(k_run, 2))
+        return {f"eval_{name}/{m}": v[i] for i, name in enumerate(("train", "test")) for m, v in res.items()}
 
     # ---------------------------------------------------------------- programs over runs
     def _chunk(self, state: TrainState, hp: HParams, start: jax.Array):

@@ -1,0 +1,153 @@
+"""The thin Python loop around the compiled chunks: progress, metrics, checkpoints, resume and
+clean interruption (SIGINT/SIGTERM finish the chunk in flight, checkpoint and exit)."""
+
+from __future__ import annotations
+
+import signal
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxrl_gen.algos.core import Trainer, batch_hparams, run_keys
+from jaxrl_gen.config import Config, HParams
+from jaxrl_gen.plots import learning_curve
+from jaxrl_gen.rundir import RunDir, chunk_rows
+
+
+@dataclass
+class Summary:
+    run_dir: Path
+    updates: int
+    env_steps: int
+    final: dict[str, float] = field(default_factory=dict)
+    interrupted: bool = False
+    seconds: float = 0.0
+
+
+class _Interrupt:
+    """Turns SIGINT/SIGTERM into a flag checked between chunks (a second signal aborts)."""
+
+    def __init__(self) -> None:
+        self.flag = False
+        self._old: dict[int, Any] = {}
+
+    def _handle(self, signum, frame):
+        if self.flag:
+            raise KeyboardInterrupt
+        self.flag = True
+        print(f"\n[jaxrl_gen] signal {signum}: finishing the current chunk, then checkpointing", file=sys.stderr)
+
+    def __enter__(self):
+        for s in (signal.SIGINT, signal.SIGTERM):
+            try:
+                self._old[s] = signal.signal(s, self._handle)
+            except ValueError:  # not in the main thread
+                pass
+        return self
+
+    def __exit__(self, *exc):
+        for s, h in self._old.items():
+            signal.signal(s, h)
+
+
+class Progress:
+    """One status line on stderr: updates/s, env-steps/s and the latest returns."""
+
+    def __init__(self, total: int, enabled: bool = True):
+        self.total, self.enabled, self.last = total, enabled, 0.0
+
+    def show(self, done: int, new_updates: int, dt: float, steps_per_update: int, runs: int, latest: dict[str, float]) -> None:
+        now = time.time()
+        if not self.enabled or (done < self.total and now - self.last < 1.0):
+            return
+        self.last = now
+        width = 24
+        fill = int(width * done / max(self.total, 1))
+        ups = new_updates / max(dt, 1e-9)
+        parts = [f"[{'#' * fill}{'.' * (width - fill)}] {done}/{self.total} upd",
+                 f"{ups:,.1f} upd/s", f"{ups * steps_per_update * runs:,.0f} env-steps/s"]
+        for k, label in (("train/episode_return", "train"), ("eval_train/return", "eval-train"), ("eval_test/return", "test")):
+            if k in latest and latest[k] is not None and not np.isnan(latest[k]):
+                parts.append(f"{label} {latest[k]:.3f}")
+        end = "\n" if done >= self.total or not sys.stderr.isatty() else ""
+        print("\r" + " | ".join(parts), end=end, file=sys.stderr, flush=True)
+
+
+def default_run_dir(cfg: Config) -> Path:
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    return Path("runs") / f"{cfg.env}-{cfg.algo}-{stamp}"
+
+
+def _mean(rows: list[dict[str, Any]], key: str) -> float:
+    vals = [r[key] for r in rows if r.get(key) is not None]
+    return float(np.mean(vals)) if vals else float("nan")
+
+
+def train_run(cfg: Config, run_dir: str | Path | None = None, resume: bool = False, progress: bool = True,
+              hparams: HParams | None = None, run_info: list[dict[str, Any]] | None = None,
+              stop_after_chunks: int | None = None) -> Summary:
+    """Train ``cfg`` (``num_seeds`` runs, or the runs of ``hparams``) into ``run_dir``.
+
+    With ``resume``, the state is restored from the directory's checkpoint and training continues
+    from the chunk after it; metrics logged after that checkpoint are dropped and recomputed, so a
+    resumed run's metrics equal an uninterrupted run's. ``stop_after_chunks`` stops early (tests).
+    """
+    t_start = time.time()
+    rd = RunDir(run_dir or cfg.out or default_run_dir(cfg))
+    trainer = Trainer(cfg)
+    hp = batch_hparams(cfg) if hparams is None else hparams
+    n_runs = int(jax.tree_util.tree_leaves(hp)[0].shape[0])
+    if run_info is None:
+        run_info = [{"run": i, "seed": cfg.seed + i, "setting": 0} for i in range(n_runs)]
+    keys = run_keys(cfg, n_runs) if hparams is None else jax.vmap(jax.random.PRNGKey)(
+        jnp.asarray([r["seed"] for r in run_info]))
+    state = trainer.init(keys, hp)
+    start_chunk = 0
+    if resume:
+        if not rd.has_checkpoint():
+            raise FileNotFoundError(f"{rd.path}: no checkpoint to resume from")
+        state, meta = rd.load_checkpoint(state)
+        start_chunk = int(meta["next_chunk"])
+        rd.truncate_metrics(start_chunk * cfg.log_every)
+    else:
+        rd.write_config(cfg, {"runs": run_info, "train_levels": vars(trainer.train_levels),
+                              "test_levels": vars(trainer.test_levels), "num_updates": trainer.num_updates})
+        if rd.metrics_path.exists():
+            rd.metrics_path.unlink()
+    bar = Progress(trainer.num_updates, progress)
+    interrupted = False
+    last_rows: list[dict[str, Any]] = []
+    chunk_i = start_chunk
+    with _Interrupt() as stop:
+        for chunk_i in range(start_chunk, cfg.num_chunks):
+            t0 = time.time()
+            start = chunk_i * cfg.log_every
+            state, metrics, evals = trainer.chunk(state, hp, jnp.asarray(start, jnp.int32))
+            metrics, evals = jax.device_get((metrics, evals))
+            last_rows = chunk_rows(metrics, evals, start, trainer.steps_per_update, run_info)
+            rd.append_metrics(last_rows)
+            done_chunks = chunk_i + 1
+            if done_chunks % cfg.checkpoint_every == 0 or done_chunks == cfg.num_chunks or stop.flag:
+                rd.save_checkpoint(state, {"next_chunk": done_chunks, "update": done_chunks * cfg.log_every})
+            tail = last_rows[-n_runs:]
+            latest = {k: _mean(tail, k) for k in ("train/episode_return", "eval_train/return", "eval_test/return")}
+            bar.show(done_chunks * cfg.log_every, cfg.log_every, time.time() - t0, trainer.steps_per_update, n_runs, latest)
+            if stop.flag or (stop_after_chunks is not None and done_chunks - start_chunk >= stop_after_chunks):
+                interrupted = stop.flag or done_chunks < cfg.num_chunks
+                break
+    rows = rd.read_metrics()
+    try:
+        learning_curve(rows, rd.path / "learning_curve.png", f"{cfg.algo} on {cfg.env}")
+    except Exception as e:  # a plot must never cost the metrics
+        print(f"[jaxrl_gen] could not plot: {e}", file=sys.stderr)
+    final_tail = [r for r in rows if r["update"] == max((r["update"] for r in rows), default=0)]
+    final = {k: _mean(final_tail, k) for k in ("train/episode_return", "eval_train/return", "eval_test/return",
+                                              "eval_train/success", "eval_test/success")}
+    updates = (chunk_i + 1) * cfg.log_every
+    return Summary(rd.path, updates, updates * trainer.steps_per_update, final, interrupted, time.time() - t_start)

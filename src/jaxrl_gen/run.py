@@ -1,0 +1,102 @@
+"""``python -m jaxrl_gen.run``: train an algorithm on an environment.
+
+With no arguments it trains PPO on the tiny built-in GridNav task on the CPU in under a minute
+and prints where the results are. Options are read, in increasing priority, from the defaults,
+the algorithm's defaults, ``--config FILE`` (TOML or YAML) and the command line.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import textwrap
+from typing import Any, Sequence
+
+from jaxrl_gen.config import FIELDS, Config, ConfigError, load_file
+
+EXIT_BAD_INPUT = 2
+
+
+def _epilog() -> str:
+    from jaxrl_gen.algos.registry import ALGOS
+    from jaxrl_gen.envs.registry import presets
+
+    algos = "\n".join(f"  {a.name:<12} {a.description}" for a in ALGOS.values())
+    seen, envs = set(), []
+    for p in presets().values():
+        if p.name not in seen:
+            seen.add(p.name)
+            alias = f" (alias: {', '.join(p.aliases)})" if p.aliases else ""
+            envs.append(f"  {p.name}{alias}: {p.description}")
+    return (f"algorithms:\n{algos}\n\nenvironments:\n" + "\n".join(sorted(envs)) +
+            "\n\nexamples:\n  python -m jaxrl_gen.run\n  python -m jaxrl_gen.run --num-seeds 4 --lr 1e-3\n"
+            "  python -m jaxrl_gen.run --algo impala --env GridNav-8x8 --total-steps 200000\n"
+            "  python -m jaxrl_gen.run --config experiments/gridnav_ppo.toml --out runs/mine\n"
+            "  python -m jaxrl_gen.run --resume runs/mine\n")
+
+
+def parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m jaxrl_gen.run", formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Train an RL agent end to end in one compiled JAX program.", epilog=_epilog(),
+    )
+    p.add_argument("--config", metavar="FILE", help="TOML or YAML file of options (command line wins)")
+    p.add_argument("--resume", metavar="DIR", help="continue the stopped run in DIR from its checkpoint")
+    p.add_argument("--no-progress", action="store_true", help="do not print the progress line")
+    defaults = Config()
+    for name, f in FIELDS.items():
+        d = getattr(defaults, name)
+        kind = "traced" if f.metadata["traced"] else "static"
+        choices = f.metadata.get("choices")
+        extra = f"; one of {', '.join(choices)}" if choices else ""
+        p.add_argument(f"--{name.replace('_', '-')}", dest=name, metavar="X", default=argparse.SUPPRESS,
+                       help=f"{f.metadata['help']}{extra} [{kind}; default: {d!r}]")
+    return p
+
+
+def resolve(argv: Sequence[str] | None = None) -> tuple[Config, argparse.Namespace]:
+    """Parse arguments into a validated config (raises ConfigError on bad input)."""
+    from jaxrl_gen.algos.registry import config_for, validate
+
+    args = parser().parse_args(argv)
+    cli = {k: v for k, v in vars(args).items() if k in FIELDS}
+    file_opts: dict[str, Any] = load_file(args.config) if args.config else {}
+    file_opts.pop("sweep", None)
+    algo = cli.get("algo") or file_opts.get("algo") or Config().algo
+    cfg = config_for(algo, file_opts)
+    from jaxrl_gen.config import build
+
+    cfg = build(cli, cfg)
+    validate(cfg)
+    return cfg, args
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    try:
+        cfg, args = resolve(argv)
+        if args.resume:
+            from jaxrl_gen.rundir import RunDir
+
+            cfg, _ = RunDir(args.resume).read_config()
+    except (ConfigError, FileNotFoundError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    from jaxrl_gen.launch import train_run
+
+    import jax
+
+    print(f"[jaxrl_gen] {cfg.algo} on {cfg.env}: {cfg.num_seeds} seed(s) x {cfg.num_envs} envs x "
+          f"{cfg.num_steps} steps, {cfg.total_steps:,} env steps per seed, device {jax.devices()[0].device_kind}",
+          file=sys.stderr)
+    summary = train_run(cfg, args.resume or cfg.out or None, resume=bool(args.resume), progress=not args.no_progress)
+    f = summary.final
+    state = "interrupted (checkpoint written; continue with --resume)" if summary.interrupted else "done"
+    print(textwrap.dedent(f"""\
+        {state}: {summary.updates} updates, {summary.env_steps:,} env steps per seed in {summary.seconds:.1f} s
+        final return: train episodes {f['train/episode_return']:.3f} | eval on train levels {f['eval_train/return']:.3f} | eval on held-out levels {f['eval_test/return']:.3f}
+        results: {summary.run_dir}/ (config.json, metrics.jsonl, learning_curve.png, checkpoint/)"""))
+    return 130 if summary.interrupted else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,116 @@
+"""The run directory: resolved config, metrics (JSONL, flushed per chunk), checkpoints and plots.
+
+Layout::
+
+    RUN/config.json          the resolved configuration
+    RUN/metrics.jsonl        one row per logged update per run (seed); evaluation columns on the
+                             last update of each chunk
+    RUN/checkpoint/state.msgpack, meta.json   the whole training state (flax serialization),
+                             written atomically (temp file + rename) so a crash keeps the last one
+    RUN/learning_curve.png   mean +- std over seeds, train and held-out returns
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import jax
+import numpy as np
+from flax import serialization
+
+from jaxrl_gen.config import Config, build
+
+
+def _clean(v: Any) -> Any:
+    v = float(v)
+    return None if math.isnan(v) or math.isinf(v) else v
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "wb") as f:
+        f.write(data)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+class RunDir:
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        self.path.mkdir(parents=True, exist_ok=True)
+        (self.path / "checkpoint").mkdir(exist_ok=True)
+
+    @property
+    def metrics_path(self) -> Path:
+        return self.path / "metrics.jsonl"
+
+    # ---------------------------------------------------------------- config
+    def write_config(self, cfg: Config, extra: dict[str, Any] | None = None) -> None:
+        data = {"config": cfg.to_dict(), **(extra or {})}
+        _atomic_write(self.path / "config.json", json.dumps(data, indent=2).encode())
+
+    def read_config(self) -> tuple[Config, dict[str, Any]]:
+        p = self.path / "config.json"
+        if not p.exists():
+            raise FileNotFoundError(f"{self.path} is not a run directory (no config.json)")
+        data = json.loads(p.read_text())
+        return build(data.pop("config")), data
+
+    # ---------------------------------------------------------------- metrics
+    def append_metrics(self, rows: list[dict[str, Any]]) -> None:
+        with open(self.metrics_path, "a") as f:
+            for r in rows:
+                f.write(json.dumps(r) + "\n")
+            f.flush()
+            os.fsync(f.fileno())
+
+    def read_metrics(self) -> list[dict[str, Any]]:
+        if not self.metrics_path.exists():
+            return []
+        rows = []
+        for line in self.metrics_path.read_text().splitlines():
+            try:
+                rows.append(json.loads(line))
+            except json.JSONDecodeError:
+                break  # a line cut by a crash: everything before it is kept
+        return rows
+
+    def truncate_metrics(self, before_update: int) -> None:
+        """Keep only rows of updates ``< before_update`` (those covered by the checkpoint)."""
+        rows = [r for r in self.read_metrics() if r["update"] < before_update]
+        _atomic_write(self.metrics_path, "".join(json.dumps(r) + "\n" for r in rows).encode())
+
+    # ---------------------------------------------------------------- checkpoints
+    def save_checkpoint(self, state: Any, meta: dict[str, Any]) -> None:
+        state = jax.device_get(state)
+        _atomic_write(self.path / "checkpoint" / "state.msgpack", serialization.to_bytes(state))
+        _atomic_write(self.path / "checkpoint" / "meta.json", json.dumps(meta).encode())
+
+    def has_checkpoint(self) -> bool:
+        return (self.path / "checkpoint" / "meta.json").exists()
+
+    def load_checkpoint(self, template: Any) -> tuple[Any, dict[str, Any]]:
+        meta = json.loads((self.path / "checkpoint" / "meta.json").read_text())
+        raw = (self.path / "checkpoint" / "state.msgpack").read_bytes()
+        return serialization.from_bytes(template, raw), meta
+
+
+def chunk_rows(metrics: dict[str, np.ndarray], evals: dict[str, np.ndarray], start_update: int,
+               steps_per_update: int, run_info: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Flatten one chunk's ``[K, runs]`` metrics and ``[runs]`` evaluations into rows."""
+    k = next(iter(metrics.values())).shape[0]
+    rows = []
+    for i in range(k):
+        update = start_update + i
+        for r, info in enumerate(run_info):
+            row = {"update": update, "env_steps": (update + 1) * steps_per_update, **info}
+            row.update({n: _clean(v[i, r]) for n, v in metrics.items()})
+            if i == k - 1:
+                row.update({n: _clean(v[r]) for n, v in evals.items()})
+            rows.append(row)
+    return rows

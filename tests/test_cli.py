@@ -1,0 +1,127 @@
+"""The CLI and the run directory: bad input, --help, metrics, resume, interruption."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+from conftest import TINY, tiny
+
+from jaxrl_gen.launch import train_run
+from jaxrl_gen.run import main
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _cli(*args, timeout=120):
+    return subprocess.run([sys.executable, "-m", "jaxrl_gen.run", *args], capture_output=True, text=True,
+                          timeout=timeout, cwd=ROOT)
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--env", "GridNav-5x6"], "Did you mean 'GridNav-5x5'"),
+    (["--algo", "ppoo"], "Valid: impala, ppo, ppo-lstm"),
+    (["--num-envs", "0"], "'num_envs' must be >= 1"),
+    (["--total-steps", "-5"], "'total_steps' must be >= 1"),
+    (["--num-envs", "6", "--num-steps", "5", "--num-minibatches", "4"], "not divisible by num_minibatches=4"),
+    (["--lr", "fast"], "cannot read 'fast' as float"),
+    (["--cell", "transformer"], "not one of none, lstm, gru"),
+    (["--env-options", "sise=3"], "Did you mean 'size'"),
+])
+def test_bad_input_exits_2_before_compiling(args, needle, capsys, monkeypatch):
+    import jaxrl_gen.algos.core as core
+
+    monkeypatch.setattr(core.Trainer, "__init__", lambda *a, **k: pytest.fail("must fail before building"))
+    assert main(args) == 2
+    assert needle in capsys.readouterr().err
+
+
+def test_config_file_typo_and_unknown_option(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('env = "gridnav"\nlearning_rate = 0.1\n')
+    assert main(["--config", str(bad)]) == 2
+    err = capsys.readouterr().err
+    assert "unknown option 'learning_rate'" in err and "lr" in err
+    yml = tmp_path / "bad.yaml"
+    yml.write_text("num_epochs: three\n")
+    assert main(["--config", str(yml)]) == 2
+    assert "cannot read 'three' as int" in capsys.readouterr().err
+    assert main(["--config", str(tmp_path / "missing.toml")]) == 2
+
+
+def test_unknown_flag_exits_2():
+    r = _cli("--learning-rate", "0.1", timeout=60)
+    assert r.returncode == 2 and "unrecognized arguments" in r.stderr
+
+
+def test_help_lists_algorithms_envs_and_defaults():
+    r = _cli("--help", timeout=60)
+    assert r.returncode == 0
+    for s in ("impala", "ppo-lstm", "GridNav-5x5", "PointMass-v0", "--num-seeds", "default: 0.0025", "traced"):
+        assert s in r.stdout, s
+
+
+def test_config_file_and_cli_override(tmp_path):
+    from jaxrl_gen.run import resolve
+
+    f = tmp_path / "c.yaml"
+    f.write_text("algo: impala\nnum_envs: 8\nlr: 0.01\n")
+    cfg, _ = resolve(["--config", str(f), "--lr", "0.02"])
+    assert cfg.algo == "impala" and cfg.num_envs == 8 and cfg.lr == 0.02
+    assert cfg.advantage == "vtrace"  # the algorithm's defaults sit under the file's options
+
+
+def _rows(path):
+    return [json.loads(l) for l in (Path(path) / "metrics.jsonl").read_text().splitlines()]
+
+
+def test_run_dir_and_resume_reproduce_uninterrupted_run(tmp_path):
+    cfg = tiny(num_seeds=2, total_steps=4 * 8 * 6)
+    full = train_run(cfg, tmp_path / "full", progress=False)
+    assert (full.run_dir / "learning_curve.png").stat().st_size > 1000
+    assert json.loads((full.run_dir / "config.json").read_text())["config"]["num_seeds"] == 2
+    part = train_run(cfg, tmp_path / "part", progress=False, stop_after_chunks=1)
+    assert part.interrupted and len(_rows(tmp_path / "part")) == 2 * cfg.log_every
+    # a partial, later chunk's rows left by a crash are recomputed on resume
+    with open(tmp_path / "part" / "metrics.jsonl", "a") as f:
+        f.write(json.dumps({"update": 99, "env_steps": 0, "run": 0}) + "\n{broken")
+    resumed = train_run(cfg, tmp_path / "part", resume=True, progress=False)
+    assert not resumed.interrupted
+    a, b = _rows(tmp_path / "full"), _rows(tmp_path / "part")
+    assert len(a) == len(b) == 2 * 6
+    for ra, rb in zip(a, b):
+        assert ra.keys() == rb.keys()
+        for k in ra:
+            if ra[k] is None:
+                assert rb[k] is None, k
+            else:
+                assert ra[k] == rb[k], (k, ra[k], rb[k])
+
+
+def test_sigint_mid_run_leaves_a_resumable_run_dir(tmp_path):
+    out = tmp_path / "run"
+    opts = {**TINY, "total_steps": 4 * 8 * 400, "log_every": 2}
+    args = [f"--{k.replace('_', '-')}={json.dumps(v) if isinstance(v, list) else v}" for k, v in opts.items()]
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    p = subprocess.Popen([sys.executable, "-m", "jaxrl_gen.run", *args, "--out", str(out), "--no-progress"],
+                         cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.time() + 120
+    while time.time() < deadline and not (out / "checkpoint" / "meta.json").exists():
+        time.sleep(0.2)
+    assert (out / "checkpoint" / "meta.json").exists(), p.stderr.read() if p.poll() is not None else "no checkpoint"
+    p.send_signal(signal.SIGINT)
+    stdout, stderr = p.communicate(timeout=60)
+    assert p.returncode == 130, stderr
+    assert "interrupted" in stdout
+    meta = json.loads((out / "checkpoint" / "meta.json").read_text())
+    rows = _rows(out)
+    assert rows and max(r["update"] for r in rows) == meta["update"] - 1
+    r = _cli("--resume", str(out), "--no-progress", timeout=300)
+    assert r.returncode == 0, r.stderr
+    rows = _rows(out)
+    assert sorted({x["update"] for x in rows}) == list(range(400))

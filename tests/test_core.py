@@ -1,0 +1,235 @@
+"""The shared actor-critic core: compile-once, determinism, learning, and each extension point."""
+
+import chex
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import pytest
+from conftest import tiny
+
+from jaxrl_gen.algos.core import Algorithm, Trainer, batch_hparams, run_keys
+from jaxrl_gen.algos.plugins import OBS_TRANSFORMS, IntrinsicReward, LossTerm
+
+leaves = jax.tree_util.tree_leaves
+
+
+def _train(trainer, cfg, hp=None, n=None):
+    hp = batch_hparams(cfg, n) if hp is None else hp
+    return trainer.train(run_keys(cfg, n), hp)
+
+
+def _same(a, b):
+    return all(np.array_equal(x, y, equal_nan=True) for x, y in zip(leaves(a), leaves(b)))
+
+
+def test_train_is_one_program_for_seeds_and_traced_hparams():
+    cfg = tiny(num_seeds=4)
+    trainer = Trainer(cfg)
+    chex.clear_trace_counter()
+    train = jax.jit(chex.assert_max_traces(trainer._train, n=1))
+    hp = batch_hparams(cfg)
+    s1, m1, _ = train(run_keys(cfg), hp)
+    # other learning rates and entropy coefficients per run: same program, no retrace
+    hp2 = hp.replace(lr=jnp.array([1e-4, 1e-3, 3e-3, 1e-2]), ent_coef=jnp.array([0.0, 0.01, 0.02, 0.05]))
+    s2, m2, _ = train(run_keys(cfg), hp2)
+    assert m1["loss/policy"].shape == (cfg.num_chunks, cfg.log_every, 4)
+    # runs differ from each other (different seeds) and respond to their own hyperparameters
+    p = leaves(s1.params)[0]
+    assert not np.allclose(p[0], p[1])
+    assert not np.allclose(leaves(s2.params)[0][3], p[3])
+
+
+def test_same_seed_same_numbers():
+    cfg = tiny()
+    a = _train(Trainer(cfg), cfg)
+    b = _train(Trainer(cfg), cfg)
+    assert _same(a[1], b[1]) and _same(a[0].params, b[0].params)
+
+
+def test_vmapped_seed_equals_single_run():
+    cfg = tiny(num_seeds=2)
+    trainer = Trainer(cfg)
+    _, m, _ = _train(trainer, cfg)
+    cfg1 = tiny(num_seeds=1, seed=1)
+    _, m1, _ = _train(Trainer(cfg1), cfg1)
+    np.testing.assert_allclose(m["loss/value"][..., 1], m1["loss/value"][..., 0], rtol=1e-5, atol=1e-6)
+
+
+@pytest.mark.slow
+def test_ppo_learns_gridnav_well_above_random():
+    cfg = tiny(num_envs=16, num_steps=32, total_steps=40_000, num_epochs=4, num_minibatches=4, hidden=[64, 64],
+               num_levels=0, num_eval_envs=64, eval_steps=20, log_every=10)
+    trainer = Trainer(cfg)
+    state0 = trainer.init(run_keys(cfg), batch_hparams(cfg))
+    random_ret = float(jax.vmap(trainer._evaluate_all)(state0)["eval_train/return"][0])
+    _, metrics, evals = _train(trainer, cfg)
+    final = float(evals["eval_train/return"][-1, 0])
+    assert final > random_ret + 0.3, (random_ret, final)
+
+
+def test_continuous_actions_gaussian_head():
+    cfg = tiny(env="pointmass")
+    state, m, _ = _train(Trainer(cfg), cfg)
+    assert np.isfinite(m["loss/policy"]).all() and np.isfinite(m["loss/entropy"]).all()
+    assert "log_std" in str(jax.tree_util.tree_structure(state.params))
+
+
+@pytest.mark.parametrize("opts", [dict(obs_norm=True, reward_norm=True, lr_schedule="linear"),
+                                  dict(algo="impala"), dict(algo="ppo-lstm"), dict(cell="gru", algo="impala"),
+                                  dict(reset_ratio=2)])
+def test_variants_train_without_nan(opts):
+    cfg = tiny(**opts)
+    state, m, ev = _train(Trainer(cfg), cfg)
+    for k in ("loss/policy", "loss/value", "loss/entropy"):
+        assert np.isfinite(m[k]).all(), k
+    assert all(np.isfinite(x).all() for x in leaves(state.params))
+
+
+# ---------------------------------------------------------------- (a) extra loss terms
+class ValueProbe(LossTerm):
+    """Own linear probe fitting the value target from detached features (own_term), plus an agent
+    term penalising feature norms (agent_term)."""
+
+    name = "probe"
+
+    def __init__(self, agent_scale=1.0, own_scale=1.0):
+        self.agent_scale, self.own_scale = agent_scale, own_scale
+
+    def init(self, key, net, obs):
+        return {"w": jnp.zeros(16), "b": jnp.zeros(())}
+
+    def optimizer(self, hp):
+        return optax.sgd(0.1)
+
+    def loss(self, ctx, own):
+        pred = ctx.out.features @ own["w"] + own["b"]
+        own_term = self.own_scale * ((pred - ctx.batch["ret"]) ** 2).mean()
+        agent_term = self.agent_scale * ctx.hp.coefs["probe_coef"] * (ctx.out.features**2).mean()
+        return agent_term, own_term, {"fit": own_term}
+
+
+def _term_run(agent_scale, own_scale, coef=1.0):
+    cfg = tiny(coefs={"probe_coef": coef})
+    trainer = Trainer(cfg, Algorithm("probe", loss_terms=(ValueProbe(agent_scale, own_scale),)))
+    return _train(trainer, cfg)
+
+
+def test_loss_term_trains_own_params_and_reaches_agent_only_through_agent_term():
+    s1, m1, _ = _term_run(1.0, 1.0)
+    own = s1.terms["probe"][0]
+    assert float(jnp.abs(own["w"]).sum()) > 0, "own params must be trained by own optimiser"
+    assert "probe/fit" in m1
+    s_big_own, _, _ = _term_run(1.0, 1000.0)
+    assert _same(s1.params, s_big_own.params), "own_term must not reach the agent"
+    s_no_agent, _, _ = _term_run(1.0, 1.0, coef=0.0)
+    assert not _same(s1.params, s_no_agent.params), "agent_term must reach the agent"
+
+
+# ---------------------------------------------------------------- (b) intrinsic rewards
+class EpisodeStepBonus(IntrinsicReward):
+    """Episodic state: steps since the episode began (reset on done). Bonus 1/sqrt(n); own
+    'training step' tracks the mean extrinsic reward."""
+
+    name = "stepbonus"
+
+    def init(self, key, obs, num_actions):
+        return {"mean_ext": jnp.zeros(()), "updates": jnp.zeros((), jnp.int32)}
+
+    def init_episodic(self, num_envs, obs, env_state):
+        return jnp.zeros(num_envs, jnp.int32)
+
+    def on_step(self, state, episodic, tr):
+        n = episodic + 1
+        return jnp.where(tr.done, 0, n), {"n": n, "time": tr.env_state.env_state.time}
+
+    def reward(self, state, traj):
+        return 1.0 / jnp.sqrt(traj["intrinsic"][self.name]["n"].astype(jnp.float32))
+
+    def update(self, state, traj, hp, key):
+        return {"mean_ext": traj["ext_reward"].mean(), "updates": state["updates"] + 1}, {"seen": traj["ext_reward"].mean()}
+
+
+def test_intrinsic_module_episodic_state_reward_and_own_update():
+    cfg = tiny(int_coef=0.5, env_options={"max_steps": 5})
+    trainer = Trainer(cfg, Algorithm("bonus", intrinsic=(EpisodeStepBonus(),)))
+    state = trainer.init(run_keys(cfg), batch_hparams(cfg))
+    single = jax.tree_util.tree_map(lambda x: x[0], state)
+    _, traj = jax.jit(trainer._rollout)(single, jax.tree_util.tree_map(lambda x: x[0], batch_hparams(cfg)))
+    feats = traj["intrinsic"]["stepbonus"]
+    # the episodic counter restarts with each episode: it equals the env's in-episode step count,
+    # except on the step where the env reset (time 0 after the reset)
+    done = np.asarray(traj["done"])
+    n, t = np.asarray(feats["n"]), np.asarray(feats["time"])
+    np.testing.assert_array_equal(n[~done], t[~done])
+    assert (t[done] == 0).all() and done.any()
+    s, m, _ = _train(trainer, cfg)
+    assert int(s.intr["stepbonus"]["updates"][0]) == trainer.num_updates
+    assert np.all(m["stepbonus/reward"] > 0)
+    cfg0 = cfg.replace(int_coef=0.0)
+    s0, _, _ = _train(Trainer(cfg0, Algorithm("bonus", intrinsic=(EpisodeStepBonus(),))), cfg0)
+    assert not _same(s.params, s0.params), "the bonus must change learning"
+
+
+# ---------------------------------------------------------------- (c) observation transforms
+def test_obs_transform_applies_inside_loss_only():
+    calls = []
+
+    def shuffle(key, obs):
+        calls.append(obs.shape)
+        return obs[::-1]
+
+    OBS_TRANSFORMS["test_reverse"] = shuffle
+    try:
+        cfg = tiny(obs_transform="test_reverse")
+        s1, m1, _ = _train(Trainer(cfg), cfg)
+    finally:
+        del OBS_TRANSFORMS["test_reverse"]
+    cfg0 = tiny()
+    s0, m0, _ = _train(Trainer(cfg0), cfg0)
+    assert calls and all(len(c) == 2 for c in calls)  # traced on [minibatch, obs_dim]
+    # the first rollout is identical (transform not used when acting), learning differs
+    np.testing.assert_array_equal(m1["train/reward"][0, 0], m0["train/reward"][0, 0])
+    assert not _same(s1.params, s0.params)
+
+
+# ---------------------------------------------------------------- (d) separate nets, own schedule
+def test_separate_value_net_updates_on_its_own_schedule():
+    cfg = tiny(separate_value=True, value_every=2, value_epochs=3)
+    trainer = Trainer(cfg)
+    assert [p.kind for p in trainer.phases] == ["policy", "value"]
+    hp1 = jax.tree_util.tree_map(lambda x: x[0], batch_hparams(cfg))
+    s = jax.tree_util.tree_map(lambda x: x[0], trainer.init(run_keys(cfg), batch_hparams(cfg)))
+    step = jax.jit(trainer.update_step)
+    s_odd, m_odd = step(s, hp1, jnp.int32(1))
+    assert _same(s.params["value"], s_odd.params["value"]) and not _same(s.params["policy"], s_odd.params["policy"])
+    assert np.isnan(m_odd["loss/value"])
+    s_even, m_even = step(s, hp1, jnp.int32(2))
+    assert not _same(s.params["value"], s_even.params["value"]) and np.isfinite(m_even["loss/value"])
+    assert set(s.opt_state) == {"policy", "value"}
+
+
+# ---------------------------------------------------------------- (e) recurrent carry
+def test_recurrent_carry_resets_at_episode_start():
+    cfg = tiny(algo="ppo-lstm")
+    trainer = Trainer(cfg)
+    net = trainer.net
+    obs = jnp.ones((2, 50))
+    params = net.init(jax.random.PRNGKey(0), obs)
+    carry = jax.tree_util.tree_map(lambda c: c + 3.0, net.initial_carry(2))
+    _, out_reset = net.apply(params, carry, obs, jnp.array([True, False]))
+    _, out_zero = net.apply(params, net.initial_carry(2), obs, jnp.array([False, False]))
+    np.testing.assert_allclose(out_reset.value[0], out_zero.value[0], rtol=1e-6)
+    assert not np.allclose(out_reset.value[1], out_zero.value[1])
+
+
+def test_recurrent_minibatches_replay_rollout_sequences():
+    # the sequence forward in the loss reproduces the acting-time values exactly
+    cfg = tiny(algo="ppo-lstm", env_options={"max_steps": 3})
+    trainer = Trainer(cfg)
+    hp1 = jax.tree_util.tree_map(lambda x: x[0], batch_hparams(cfg))
+    s = jax.tree_util.tree_map(lambda x: x[0], trainer.init(run_keys(cfg), batch_hparams(cfg)))
+    _, traj = jax.jit(trainer._rollout)(s, hp1)
+    out = trainer._forward(s.params, traj, traj["obs"])
+    np.testing.assert_allclose(out.value, traj["value"], rtol=1e-5, atol=1e-6)
+    assert np.asarray(traj["reset"])[1:].any()
