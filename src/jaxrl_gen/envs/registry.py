@@ -43,6 +43,9 @@ FAMILIES: dict[str, str] = {
     "procgen-maze": "jaxrl_gen.envs.procgen.maze:Maze",
     "procgen-heist": "jaxrl_gen.envs.procgen.heist:Heist",
     "procgen-longmaze": "jaxrl_gen.envs.procgen.longmaze:LongMaze",
+    "minigrid-multiroom": "jaxrl_gen.envs.minigrid.multiroom:MultiRoom",
+    "minigrid-keycorridor": "jaxrl_gen.envs.minigrid.roomgrid:KeyCorridor",
+    "minigrid-obstructedmaze": "jaxrl_gen.envs.minigrid.roomgrid:ObstructedMaze",
 }
 
 

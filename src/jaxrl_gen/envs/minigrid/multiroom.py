@@ -1,0 +1,171 @@
+"""MultiRoom-N*-S* and RIDE's MultiRoomNoisyTV (``minigrid/envs/multiroom.py``, RIDE's fork).
+
+Generation follows ``MultiRoomEnv._gen_grid`` draw for draw in distribution: a chain of rooms is
+grown from a random entry position; each next room gets up to 8 tries (exit wall, door position,
+size, offset) and must stay in the 25x25 grid and not overlap earlier rooms (MiniGrid's exact,
+asymmetric test); a chain shorter than ``num_rooms`` is thrown away and regrown. Here that
+rejection is one bounded ``lax.while_loop`` (one try per iteration); should the cap ever be hit
+the longest chain is kept, as MiniGrid does, so the level is still solvable. Doors are closed,
+each a different colour from the previous one; the agent starts anywhere in room 0 facing a random
+direction and the green goal is anywhere in the last room.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+
+from jaxrl_gen.envs.minigrid import engine as E
+from jaxrl_gen.envs.minigrid import gen as G
+
+#: while-loop iterations before giving up (then the longest chain is kept, as MiniGrid does)
+MAX_ITERS = 20000
+
+
+def _hash(x: jax.Array) -> jax.Array:
+    """A cheap 32-bit integer hash (lowbias32): the per-try random numbers of the chain sampler."""
+    x = x ^ (x >> 16)
+    x = x * jnp.uint32(0x7FEB352D)
+    x = x ^ (x >> 15)
+    x = x * jnp.uint32(0x846CA68B)
+    return x ^ (x >> 16)
+
+
+def room_chain(key: jax.Array, num_rooms: int, max_size: int, width: int, height: int, lanes: int = 8) -> dict[str, jax.Array]:
+    """Rooms ``top [N, 2]``, ``size [N, 2]``, ``entry [N, 2]`` (door into room r) and their count.
+
+    MiniGrid grows chain attempts one after another until one reaches ``num_rooms`` rooms. Here
+    ``lanes`` attempts run side by side: attempt number ``m`` of lane ``p`` has global index
+    ``m * lanes + p``, and the result is the successful attempt of lowest global index, taken only
+    once every attempt before it has failed. The attempts are i.i.d., so that is exactly the first
+    success of the sequential loop (in distribution), whatever the lanes' speeds. Rooms are packed
+    ``tx | ty << 5 | sx << 10 | sy << 15 | entry_wall << 20`` and doors ``x | y << 5``.
+    """
+    n, P = num_rooms, lanes
+    seed = jax.random.bits(key, (), jnp.uint32)
+    lane = jnp.arange(P, dtype=jnp.int32)
+    big = jnp.int32(2**30)
+    slots = jnp.arange(n, dtype=jnp.int32)[None, :]
+    f5 = lambda v, sh: (v >> sh) & 31
+
+    def cond(c):
+        gstar = jnp.min(jnp.where(c["succ"] >= 0, c["succ"] * P + lane, big))
+        settled = jnp.all((c["succ"] >= 0) | (c["att"] * P + lane > gstar))
+        return ~((gstar < big) & settled) & (c["it"] < MAX_ITERS)
+
+    def body(c):
+        base = seed + jnp.uint32(0x9E3779B9) * c["it"].astype(jnp.uint32) + jnp.uint32(0x85EBCA6B) * lane.astype(jnp.uint32)
+        r = [(_hash(base ^ jnp.uint32((0x27D4EB2F * (j + 1)) & 0xFFFFFFFF)) >> 2).astype(jnp.int32) for j in range(7)]
+        live = c["succ"] < 0
+        k = c["k"]
+        sx = 4 + r[0] % (max_size - 3)
+        sy = 4 + r[1] % (max_size - 3)
+        last = c["last"]
+        ptx, pty, psx, psy, pew = f5(last, 0), f5(last, 5), f5(last, 10), f5(last, 15), f5(last, 20)
+        exit_wall = (pew + 1 + r[4] % 3) % 4
+        along_y = pty + 1 + r[5] % (psy - 2)
+        along_x = ptx + 1 + r[5] % (psx - 2)
+        dx = jnp.where(exit_wall == 0, ptx + psx - 1, jnp.where(exit_wall == 2, ptx, along_x))
+        dy = jnp.where(exit_wall == 1, pty + psy - 1, jnp.where(exit_wall == 3, pty, along_y))
+        entry = (exit_wall + 2) % 4
+        off_y = dy - sy + 2 + r[6] % (sy - 2)
+        off_x = dx - sx + 2 + r[6] % (sx - 2)
+        tx = jnp.where(entry == 0, dx - sx + 1, jnp.where(entry == 2, dx, off_x))
+        ty = jnp.where(entry == 1, dy - sy + 1, jnp.where(entry == 3, dy, off_y))
+        first = k == 0
+        # the first room's top-left corner is the random "entry door" position
+        fx, fy = r[2] % (width - 2), r[3] % (width - 2)
+        tx, ty = jnp.where(first, fx, tx), jnp.where(first, fy, ty)
+        entry = jnp.where(first, 2, entry)
+        dx, dy = jnp.where(first, fx, dx), jnp.where(first, fy, dy)
+
+        inside = (tx >= 0) & (ty >= 0) & (tx + sx <= width) & (ty + sy < height)
+        R = c["rooms"]
+        rx, ry, rw, rh = f5(R, 0), f5(R, 5), f5(R, 10), f5(R, 15)
+        T = lambda a: a[:, None]
+        apart = (T(tx + sx) < rx) | (rx + rw <= T(tx)) | (T(ty + sy) < ry) | (ry + rh <= T(ty))
+        others = slots < T(k - 1)  # MiniGrid skips the previous room (they share a wall)
+        ok = live & inside & jnp.all(apart | ~others, 1)
+
+        room = tx | (ty << 5) | (sx << 10) | (sy << 15) | (entry << 20)
+        slot = (slots == T(k)) & T(ok)
+        tries = jnp.where(ok, 0, c["tries"] + 1)
+        dead = live & ~ok & (first | (tries >= 8))
+        new_k = jnp.where(ok, k + 1, jnp.where(dead, 0, k))
+        done = ok & (new_k == n)
+        return {
+            "it": c["it"] + 1, "k": new_k, "tries": jnp.where(dead, 0, tries),
+            "att": c["att"] + (dead | done), "succ": jnp.where(done, c["att"], c["succ"]),
+            "rooms": jnp.where(slot, T(room), R), "doors": jnp.where(slot, T(dx | (dy << 5)), c["doors"]),
+            "last": jnp.where(ok, room, last),
+        }
+
+    init = {
+        "it": jnp.int32(0), "k": jnp.zeros(P, jnp.int32), "tries": jnp.zeros(P, jnp.int32),
+        "att": jnp.zeros(P, jnp.int32), "succ": jnp.full(P, -1, jnp.int32),
+        # slot 0 always holds a valid room (initially a 4x4 room at the corner)
+        "rooms": jnp.full((P, n), (4 << 10) | (4 << 15), jnp.int32), "doors": jnp.zeros((P, n), jnp.int32),
+        "last": jnp.zeros(P, jnp.int32),
+    }
+    c = jax.lax.while_loop(cond, body, init)
+    found = jnp.any(c["succ"] >= 0)
+    win = jnp.argmin(jnp.where(c["succ"] >= 0, c["succ"] * P + lane, big))
+    # should the cap be reached: the lane with the longest chain so far (MiniGrid keeps the longest)
+    fall = jnp.argmax(c["k"])
+    pick = jnp.where(found, win, fall)
+    R, D = c["rooms"][pick], c["doors"][pick]
+    return {
+        "top": jnp.stack([f5(R, 0), f5(R, 5)], -1), "size": jnp.stack([f5(R, 10), f5(R, 15)], -1),
+        "entry": jnp.stack([f5(D, 0), f5(D, 5)], -1),
+        "count": jnp.where(found, n, jnp.maximum(c["k"][fall], 1)), "iters": c["it"],
+    }
+
+
+class MultiRoom(E.MiniGridEnv):
+    """``num_rooms`` rooms of side 4..``max_room_size`` chained by closed doors in a 25x25 grid.
+
+    ``noisy_tv=True`` is RIDE's MultiRoomNoisyTV: a ball of random colour in the first room whose
+    colour the ``drop`` action re-draws.
+    """
+
+    name = "multiroom"
+
+    def __init__(self, num_rooms: int = 6, max_room_size: int = 10, size: int = 25, noisy_tv: bool = False,
+                 max_steps: int | None = None, lanes: int | None = None):
+        if num_rooms < 1 or max_room_size < 4:
+            raise ValueError(f"MultiRoom needs num_rooms >= 1 and max_room_size >= 4, got {num_rooms}, {max_room_size}")
+        super().__init__(size, size, 20 * num_rooms if max_steps is None else max_steps)
+        self.num_rooms, self.max_room_size, self.noisy_tv = num_rooms, max_room_size, noisy_tv
+        # parallel chain attempts per level: the big layouts need ~1e3-1e4 tries (as in MiniGrid)
+        self.lanes = lanes if lanes is not None else (64 if num_rooms >= 10 and max_room_size >= 8 else 8)
+        self.name = f"MultiRoom{'NoisyTV' if noisy_tv else ''}-N{num_rooms}-S{max_room_size}"
+
+    def generate(self, key):
+        k_chain, k_col, k_tv, k_tvc, k_agent, k_goal = jax.random.split(key, 6)
+        ch = room_chain(k_chain, self.num_rooms, self.max_room_size, self.width, self.height, self.lanes)
+        x, y = G.coords(self.width, self.height)
+        top, size = ch["top"], ch["size"]
+        valid = jnp.arange(self.num_rooms) < ch["count"]
+        tx, ty = top[:, 0, None, None], top[:, 1, None, None]
+        ex, ey = tx + size[:, 0, None, None] - 1, ty + size[:, 1, None, None] - 1
+        box = (x >= tx) & (x <= ex) & (y >= ty) & (y <= ey)
+        border = box & ((x == tx) | (x == ex) | (y == ty) | (y == ey)) & valid[:, None, None]
+        grid = jnp.where(jnp.any(border, 0), E.WALL_CODE, E.EMPTY).astype(jnp.int32)
+        # door colours: each differs from the previous door's
+        steps = jax.random.randint(k_col, (self.num_rooms,), 0, 5)
+        first = jax.random.randint(jax.random.fold_in(k_col, 1), (), 0, E.NUM_COLORS)
+        colors = (first + jnp.cumsum(jnp.where(jnp.arange(self.num_rooms) > 1, steps + 1, 0))) % E.NUM_COLORS
+        for r in range(1, self.num_rooms):
+            d = ch["entry"][r]
+            grid = grid.at[d[0], d[1]].set(jnp.where(valid[r], E.door(colors[r], E.CLOSED), grid[d[0], d[1]]))
+        room0 = G.in_rect(x, y, top[0], size[0])
+        out = {}
+        if self.noisy_tv:
+            tv_color = jax.random.randint(k_tvc, (), 0, E.NUM_COLORS)
+            grid, out["tv_pos"] = G.place_obj(k_tv, grid, room0, E.pack(E.BALL, tv_color))
+        pos, direction = G.place_agent(k_agent, grid, room0, front_check=False)
+        last = jnp.maximum(ch["count"] - 1, 0)
+        goal_area = G.in_rect(x, y, top[last], size[last]) & ~((x == pos[0]) & (y == pos[1]))
+        grid, _ = G.place_obj(k_goal, grid, goal_area, E.GOAL_CODE)
+        out.update(grid=grid, pos=pos, dir=direction)
+        return out
