@@ -50,11 +50,13 @@ class GridNav(Environment):
         return jnp.concatenate([a, g]).astype(jnp.float32)
 
     def reset_level(self, level, params):
-        key = jax.random.PRNGKey(level)
+        k1, k2 = jax.random.split(jax.random.PRNGKey(level))
         n = self.size * self.size
-        cells = jax.random.choice(key, n, (2,), replace=False)
+        start = jax.random.randint(k1, (), 0, n)
+        other = jax.random.randint(k2, (), 0, n - 1)
+        other = other + (other >= start)  # uniform over the cells other than the start
         to_xy = lambda c: jnp.stack([c % self.size, c // self.size]).astype(jnp.int32)
-        pos, goal = to_xy(cells[0]), to_xy(cells[1])
+        pos, goal = to_xy(start), to_xy(other)
         state = GridNavState(time=jnp.zeros((), jnp.int32), level=level, pos=pos, goal=goal)
         return self._obs(pos, goal), state
 

@@ -1,0 +1,158 @@
+"""``python -m jaxrl_gen.bench``: throughput tables, compile time apart.
+
+* ``env``: environment steps/s with random actions in one jitted ``lax.scan``, auto-reset on;
+* ``train``: full-training env-steps/s (rollout + PPO update + evaluation) for the default task;
+* ``minigrid`` / ``pixel``: the gridworld and pixel-game benchmarks of those families (with peers).
+
+Prints the device and package versions first; ``--json FILE`` also writes the rows.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import platform
+import sys
+import time
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+
+SUITES = ("env", "train", "minigrid", "pixel")
+
+
+def versions() -> dict[str, str]:
+    out = {"python": platform.python_version()}
+    for pkg in ("jax", "jaxlib", "flax", "optax", "chex", "distrax", "numpy"):
+        try:
+            out[pkg] = importlib.metadata.version(pkg)
+        except importlib.metadata.PackageNotFoundError:
+            pass
+    return out
+
+
+def device_name() -> str:
+    d = jax.devices()[0]
+    return f"{d.platform}:{d.device_kind} x{jax.device_count()}"
+
+
+def _timed(fn, *args, repeats: int = 3) -> tuple[float, float]:
+    """(compile seconds, best run seconds) of a jitted ``fn``."""
+    t0 = time.perf_counter()
+    compiled = jax.jit(fn).lower(*args).compile()
+    compile_s = time.perf_counter() - t0
+    jax.block_until_ready(compiled(*args))
+    best = float("inf")
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(compiled(*args))
+        best = min(best, time.perf_counter() - t0)
+    return compile_s, best
+
+
+def env_rollout(name: str, num_envs: int, num_steps: int, reset_ratio: int = 1):
+    """A ``key -> checksum`` function stepping ``num_envs`` envs of ``name`` ``num_steps`` times."""
+    from jaxrl_gen.envs.registry import get_preset, make
+    from jaxrl_gen.envs.wrappers import AutoReset, EpisodeStats, OptimisticVecEnv, VecEnv
+
+    env, params = make(name)
+    levels = get_preset(name).train_levels()
+    stats = EpisodeStats(env)
+    venv = (OptimisticVecEnv(stats, num_envs, levels, reset_ratio) if reset_ratio > 1
+            else VecEnv(AutoReset(stats, levels), num_envs))
+    space = env.action_space(params)
+
+    def rollout(key):
+        k0, k1 = jax.random.split(key)
+        _, state = venv.reset(k0, params)
+
+        def body(c, k):
+            state, acc = c
+            ka, ks = jax.random.split(k)
+            act = jax.vmap(space.sample)(jax.random.split(ka, num_envs))
+            obs, state, r, term, trunc, _ = venv.step(ks, state, act, params)
+            return (state, acc + r.sum() + obs.astype(jnp.float32).mean()), None
+
+        (_, acc), _ = jax.lax.scan(body, (state, jnp.zeros(())), jax.random.split(k1, num_steps))
+        return acc
+
+    return rollout
+
+
+def bench_env(envs: list[str], batch_sizes: list[int], num_steps: int) -> list[dict[str, Any]]:
+    rows = []
+    for name in envs:
+        for n in batch_sizes:
+            compile_s, run_s = _timed(env_rollout(name, n, num_steps), jax.random.PRNGKey(0))
+            rows.append({"suite": "env", "task": name, "num_envs": n, "steps_per_s": n * num_steps / run_s,
+                         "compile_s": compile_s})
+            print(_fmt(rows[-1]), flush=True)
+    return rows
+
+
+def bench_train(env: str, batch_sizes: list[int], num_seeds: int, updates: int) -> list[dict[str, Any]]:
+    """Full-training throughput: ``updates`` PPO updates per compiled chunk."""
+    from jaxrl_gen.algos.core import Trainer, batch_hparams, run_keys
+    from jaxrl_gen.algos.registry import config_for
+
+    rows = []
+    for n in batch_sizes:
+        cfg = config_for("ppo", {"env": env, "num_envs": n, "num_steps": 32, "num_seeds": num_seeds,
+                                 "log_every": updates, "total_steps": n * 32 * updates, "num_eval_envs": 16})
+        tr = Trainer(cfg)
+        hp = batch_hparams(cfg)
+        state = tr.init(run_keys(cfg), hp)
+        compile_s, run_s = _timed(tr._chunk, state, hp, jnp.int32(0), repeats=2)
+        steps = n * 32 * updates * num_seeds
+        rows.append({"suite": "train", "task": f"{env} ppo x{num_seeds} seeds", "num_envs": n,
+                     "steps_per_s": steps / run_s, "compile_s": compile_s})
+        print(_fmt(rows[-1]), flush=True)
+    return rows
+
+
+def _fmt(r: dict[str, Any]) -> str:
+    lib = r.get("library", "jaxrl_gen")
+    return (f"| {r['suite']:<8} | {r['task']:<34} | {lib:<10} | {r['num_envs']:>6} | "
+            f"{r['steps_per_s']:>14,.0f} | {r.get('compile_s', float('nan')):>9.2f} |")
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(prog="python -m jaxrl_gen.bench", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--suites", nargs="+", default=["env", "train"], choices=SUITES)
+    p.add_argument("--envs", nargs="+", default=["GridNav-5x5", "PointMass-v0"])
+    p.add_argument("--batch-sizes", nargs="+", type=int, default=[1, 64, 1024, 4096])
+    p.add_argument("--num-steps", type=int, default=500, help="steps per timed env rollout")
+    p.add_argument("--train-batch-sizes", nargs="+", type=int, default=[16, 64, 256])
+    p.add_argument("--train-updates", type=int, default=5)
+    p.add_argument("--num-seeds", type=int, default=1)
+    p.add_argument("--json", metavar="FILE", help="also write the rows as JSON")
+    a = p.parse_args(argv)
+    if any(n < 1 for n in a.batch_sizes + a.train_batch_sizes) or a.num_steps < 1:
+        print("error: sizes must be >= 1", file=sys.stderr)
+        return 2
+    print(f"device: {device_name()} | " + ", ".join(f"{k} {v}" for k, v in versions().items()))
+    print("| suite    | task                               | library    | envs   |    env-steps/s | compile s |")
+    print("|----------|------------------------------------|------------|--------|----------------|-----------|")
+    rows: list[dict[str, Any]] = []
+    if "env" in a.suites:
+        rows += bench_env(a.envs, a.batch_sizes, a.num_steps)
+    if "train" in a.suites:
+        rows += bench_train("GridNav-5x5", a.train_batch_sizes, a.num_seeds, a.train_updates)
+    for suite in ("minigrid", "pixel"):
+        if suite in a.suites:
+            mod = importlib.import_module(f"jaxrl_gen.benchmarks.{suite}")
+            for r in mod.run(a.batch_sizes, a.num_steps):
+                r = {"suite": suite, **r}
+                rows.append(r)
+                print(_fmt(r), flush=True)
+    if a.json:
+        with open(a.json, "w") as f:
+            json.dump({"device": device_name(), "versions": versions(), "rows": rows}, f, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
