@@ -1,0 +1,1 @@
+"""Throughput benchmarks (wired into ``python -m jaxrl_gen.bench``)."""
