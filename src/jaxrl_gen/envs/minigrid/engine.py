@@ -107,34 +107,40 @@ def see_behind(code: jax.Array) -> jax.Array:
     return ~((t == WALL) | ((t == DOOR) & (cell_state(code) != OPEN)))
 
 
+def _rev7(x: jax.Array) -> jax.Array:
+    """Reverse the low 7 bits."""
+    return ((x & 1) << 6) | ((x & 2) << 4) | ((x & 4) << 2) | (x & 8) | ((x & 16) >> 2) | ((x & 32) >> 4) | ((x & 64) >> 6)
+
+
 def process_vis(transparent: jax.Array) -> jax.Array:
     """MiniGrid's ``Grid.process_vis`` on a ``[7, 7]`` view (indexed ``[i, j]``, agent at (3, 6)).
 
     Rows are processed bottom-up; in each row a left-to-right then a right-to-left sweep spreads
     visibility from visible see-through cells to their neighbour and to the two cells above.
-    The sweeps are unrolled over the 7 columns (pure elementwise code that XLA fuses).
+    A row is a 7-bit integer (bit i = column i): a sweep's spread through a run of see-through
+    cells is the carry chain of ``t + s`` (``s`` the visible see-through cells), and the
+    right-to-left sweep is the same on bit-reversed rows.
     """
     n = VIEW
-    cols_t = [transparent[i] for i in range(n)]  # each [7] over j
-    row = [jnp.asarray(i == n // 2) for i in range(n)]  # visibility of the current row
-    rows = [None] * n
+    full, src = (1 << n) - 1, (1 << (n - 1)) - 1  # cells 0..5 spread to i + 1
+    w = jnp.asarray(1 << np.arange(n), jnp.int32)
+    tt = transparent.astype(jnp.int32)
+    trows, trev = jnp.sum(tt * w[:, None], 0), jnp.sum(tt * w[::-1][:, None], 0)
+    row = jnp.int32(1 << (n // 2))
+    out = []
     for j in range(n - 1, -1, -1):
-        t = [cols_t[i][j] for i in range(n)]
-        m = list(row)
-        up = [jnp.asarray(False)] * n
-        for i in range(n - 1):
-            go = m[i] & t[i]
-            m[i + 1] = m[i + 1] | go
-            up[i + 1] = up[i + 1] | go
-            up[i] = up[i] | go
-        for i in range(n - 1, 0, -1):
-            go = m[i] & t[i]
-            m[i - 1] = m[i - 1] | go
-            up[i - 1] = up[i - 1] | go
-            up[i] = up[i] | go
-        rows[j] = m
-        row = up
-    return jnp.stack([jnp.stack([rows[j][i] for j in range(n)]) for i in range(n)])
+        t, tr = trows[j], trev[j]
+        m = (row | ((t + (row & t & src)) ^ t)) & full
+        a = m & t & src
+        up = a | (a << 1)
+        mr = _rev7(m)
+        mr = (mr | ((tr + (mr & tr & src)) ^ tr)) & full
+        m = _rev7(mr)
+        b = m & t & (full ^ 1)
+        row = (up | b | (b >> 1)) & full
+        out.append(m)
+    bits = jnp.stack(out[::-1])  # [j], bit i
+    return ((bits[None, :] >> jnp.arange(n)[:, None]) & 1).astype(jnp.bool_)
 
 
 def view_cells(grid: jax.Array, pos: jax.Array, direction: jax.Array) -> jax.Array:

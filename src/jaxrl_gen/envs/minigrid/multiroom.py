@@ -140,6 +140,11 @@ class MultiRoom(E.MiniGridEnv):
         self.lanes = lanes if lanes is not None else (64 if num_rooms >= 10 and max_room_size >= 8 else 8)
         self.name = f"MultiRoom{'NoisyTV' if noisy_tv else ''}-N{num_rooms}-S{max_room_size}"
 
+    def rooms(self, level: jax.Array) -> dict[str, jax.Array]:
+        """The room chain of level ``level`` (tops, sizes, entry doors, count), for statistics."""
+        k_chain = jax.random.split(jax.random.PRNGKey(level), 6)[0]
+        return room_chain(k_chain, self.num_rooms, self.max_room_size, self.width, self.height, self.lanes)
+
     def generate(self, key):
         k_chain, k_col, k_tv, k_tvc, k_agent, k_goal = jax.random.split(key, 6)
         ch = room_chain(k_chain, self.num_rooms, self.max_room_size, self.width, self.height, self.lanes)

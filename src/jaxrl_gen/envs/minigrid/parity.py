@@ -67,7 +67,8 @@ _COLOR_NAME = {v: k for k, v in E.COLOR_TO_IDX.items()}
 
 
 def _perturb(fenv: Any, rng: np.random.Generator) -> str:
-    """Move the agent next to an interesting cell, facing it, and maybe hand it the right key."""
+    """Put the agent on an empty cell facing a door, box, ball or key (a locked door, holding its
+    key, half of the time when there is one), so that random play meets every rule."""
     from minigrid.core.world_object import Key
 
     g = fenv.grid
@@ -83,19 +84,18 @@ def _perturb(fenv: Any, rng: np.random.Generator) -> str:
                     spots.append((ax, ay, d, c))
     if not spots:
         return "none"
+    locked = [sp for sp in spots if sp[3].type == "door" and sp[3].is_locked]
+    if locked and rng.random() < 0.5:
+        ax, ay, d, c = locked[rng.integers(len(locked))]
+        for i, o in enumerate(g.grid):  # the key leaves the grid when the agent holds it
+            if o is not None and o.type == "key" and o.color == c.color:
+                g.grid[i] = None
+        fenv.agent_pos, fenv.agent_dir = (ax, ay), d
+        fenv.carrying = Key(c.color)
+        return "facing_locked_door_with_key"
     ax, ay, d, c = spots[rng.integers(len(spots))]
     fenv.agent_pos, fenv.agent_dir = (ax, ay), d
-    kind = "teleport"
-    if rng.random() < 0.5:
-        locked = [o for o in g.grid if o is not None and o.type == "door" and o.is_locked]
-        if locked:
-            color = locked[rng.integers(len(locked))].color
-            for i, o in enumerate(g.grid):  # the key leaves the grid when the agent holds it
-                if o is not None and o.type == "key" and o.color == color:
-                    g.grid[i] = None
-            fenv.carrying = Key(color)
-            kind = "teleport+key"
-    return kind
+    return f"facing_{c.type}"
 
 
 def run_episode(task: str, seed: int, rng: np.random.Generator, perturb: float = 0.5,
