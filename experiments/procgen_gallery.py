@@ -40,7 +40,11 @@ def game_gallery(env, tag: str, out: Path, size: int, levels: int = 8) -> list[P
                                    out / f"{tag}_levels.png"))
     obs = [reset(jnp.int32(i), params)[0] for i in range(levels)]
     written.append(export.save_png(export.grid(obs, cols=levels), out / f"{tag}_observations_64px.png"))
-    state = states[0]
+    # the showcase state: the level with the most open cells (and, in Heist, the most keys)
+    score = [int(np.asarray(s.tiles != th.WALL).sum()) + 1000 * int(s.num_keys) if isinstance(env, Heist)
+             else int(np.asarray(s.free).sum()) for s in states]
+    best = int(np.argmax(score))
+    state = states[best]
     looks = [(b, p) for b, p in zip([1, 3, 5, 6, 7, 8, 9, 11], [0, 1, 2, 3, 4, 5, 6, 7])]
     written.append(export.save_png(
         export.grid([render(state, make_theme(b, p), size=size) for b, p in looks], cols=4),
@@ -50,7 +54,7 @@ def game_gallery(env, tag: str, out: Path, size: int, levels: int = 8) -> list[P
         export.grid([render(state, make_theme(b, pal), size=64) for b in range(th.NUM_BACKGROUNDS)], cols=6),
         out / f"{tag}_same_state_backgrounds.png"))
     actions = plan(env, state)
-    frames, rewards = export.record(env, params, 0, actions, size=size)
+    frames, rewards = export.record(env, params, best, actions, size=size)
     assert rewards[-1] == 10.0, "the scripted episode must reach the goal"
     written.append(export.save_strip(frames, out / f"{tag}_episode_strip.png", every=max(1, len(frames) // 8)))
     gif_frames = frames if len(frames) <= 80 else frames[:: -(-len(frames) // 80)]
