@@ -384,3 +384,30 @@ def test_longmaze_view_scrolls_with_the_agent():
     trace = g.play(state, plan("longmaze", state)[:6])
     frames = [np.asarray(g.obs[4])] + [np.asarray(t[0]) for t in trace]
     assert all(not np.array_equal(a, b) for a, b in zip(frames[:-1], frames[1:]))
+
+
+@pytest.mark.parametrize("cls", [Heist, LongMaze])
+def test_hard_mode_levels_are_solvable(cls):
+    env = cls("hard")
+    if cls is Heist:
+        gen = jax.jit(jax.vmap(lambda l: env.generate(jax.random.PRNGKey(l))))
+        tiles, start, keys = map(np.asarray, gen(jnp.arange(40)))
+        assert tiles.shape[1:] == (13, 13) and keys.max() == 3
+        for t, s, k in zip(tiles, start, keys):
+            assert solver.heist_plan(t, tuple(s), int(k)) is not None
+    else:
+        gen = jax.jit(jax.vmap(lambda l: env.generate(jax.random.PRNGKey(l), 0.25)))
+        free, start, goal, length = map(np.asarray, gen(jnp.arange(40)))
+        assert free.shape[1:] == (9, 81) and length.max() > 30
+        for f, s, g in zip(free, start, goal):
+            assert solver.bfs_path(f, tuple(s), tuple(g)) is not None
+
+
+def test_render_batches_over_states_and_themes():
+    g = compiled("maze")
+    themes = jax.vmap(lambda b, p: make_theme(0, 0).replace(background=b, palette=p))(
+        jnp.arange(NUM, dtype=jnp.int32) % th.NUM_BACKGROUNDS, jnp.arange(NUM, dtype=jnp.int32) % th.NUM_PALETTES)
+    batch = jax.jit(jax.vmap(g.env.render))(g.states, themes)
+    assert batch.shape == (NUM, 64, 64, 3)
+    for i in [0, 5, 13]:
+        assert np.array_equal(batch[i], g.render(g.state(i), jax.tree_util.tree_map(lambda x: x[i], themes)))
