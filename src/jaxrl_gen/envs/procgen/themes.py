@@ -177,13 +177,13 @@ def _palette(i: int) -> _Palette:
         return _Palette(np.array([222, 190, 130.0]), np.array([180, 140, 80.0]), 0,
                         np.array([150, 150, 160.0]), np.array([250, 210, 40.0]))
     rng = np.random.default_rng(2000 + i)
-    h = rng.random()
+    h = (i - 1) / (NUM_PALETTES - 1) + 0.03 * rng.random()  # wall hues spread around the circle
     return _Palette(
-        wall=_hsv(h, 0.35 + 0.4 * rng.random(), 0.55 + 0.35 * rng.random()),
-        wall_dark=_hsv(h + 0.03, 0.6, 0.3 + 0.2 * rng.random()),
+        wall=_hsv(h, 0.45 + 0.3 * rng.random(), 0.6 + 0.25 * rng.random()),
+        wall_dark=_hsv(h + 0.02, 0.7, 0.3 + 0.15 * rng.random()),
         wall_style=int(i % 5),
-        agent=_hsv(rng.random(), 0.25 + 0.5 * rng.random(), 0.75 + 0.25 * rng.random()),
-        goal=_hsv(rng.random(), 0.8, 0.95),
+        agent=_hsv(h + 0.5, 0.25 + 0.35 * rng.random(), 0.95),
+        goal=_hsv(h + (0.3 if rng.random() < 0.5 else 0.7), 0.85, 1.0),
     )
 
 
