@@ -411,3 +411,19 @@ def test_render_batches_over_states_and_themes():
     assert batch.shape == (NUM, 64, 64, 3)
     for i in [0, 5, 13]:
         assert np.array_equal(batch[i], g.render(g.state(i), jax.tree_util.tree_map(lambda x: x[i], themes)))
+
+
+def test_other_backgrounds_change_only_the_background():
+    g = compiled("maze")
+    state = g.state(6)
+    variants = th.other_backgrounds(state.theme, jax.random.PRNGKey(0), 200)
+    bgs = np.asarray(variants.background)
+    own = int(state.theme.background)
+    assert set(bgs.tolist()) == set(range(1, th.NUM_BACKGROUNDS)) - {own}
+    assert np.all(np.asarray(variants.palette) == int(state.theme.palette))
+    imgs = jax.jit(jax.vmap(g.env.render, in_axes=(None, 0)))(state, jax.tree_util.tree_map(lambda x: x[:3], variants))
+    assert imgs.shape == (3, 64, 64, 3) and not np.array_equal(imgs[0], g.obs[6])
+    # pixels over wall cells (the world is 15 cells across 64 px) are the same in every variant
+    cell = ((np.arange(64) + 0.5) * 15 / 64).astype(int)
+    wall_px = np.asarray(g.env.tiles(state))[cell[:, None], cell[None, :]] == th.WALL
+    assert wall_px.any() and all(np.array_equal(np.asarray(i)[wall_px], np.asarray(g.obs[6])[wall_px]) for i in imgs)

@@ -73,6 +73,16 @@ def sample_theme(key: jax.Array, use_backgrounds: jax.Array, restrict_themes: ja
     )
 
 
+def other_backgrounds(theme: Theme, key: jax.Array, num: int) -> Theme:
+    """``num`` themes (a batched :class:`Theme`) equal to ``theme`` except for the background, drawn
+    uniformly from the non-black backgrounds other than its own: the "same observation, another
+    background" variants that the DrAC/IDAAC robustness metrics compare."""
+    own = jnp.clip(theme.background, 1, NUM_BACKGROUNDS - 1)
+    draw = jax.random.randint(key, (num,), 1, NUM_BACKGROUNDS - 1, dtype=jnp.int32)
+    bg = jnp.where(draw >= own, draw + 1, draw)
+    return Theme(bg, jnp.broadcast_to(theme.palette, (num,)), jnp.broadcast_to(theme.offset, (num,)))
+
+
 # --- colours and noise --------------------------------------------------------------------------
 
 
