@@ -82,7 +82,7 @@ class Heist(ProcgenGame):
         self.nodes = (self.world + 1) // 2
         atlas = th.build_atlas(th.astronaut, th.gem)
         self.renderer = TileRenderer(atlas, self.world, self.world)
-        self._hud = {}
+        self._hud: dict[int, list[tuple[np.ndarray, int, int]]] = {}
 
     @property
     def default_params(self) -> HeistParams:
@@ -91,7 +91,7 @@ class Heist(ProcgenGame):
     def generate(self, key: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
         """Layout of a level: (tile ids, agent start, number of keys)."""
         w = self.world
-        ks = jax.random.split(key, 9)
+        ks = jax.random.split(key, 8)
         max_diff = (w - MIN_MAZE_DIM) // 2
         difficulty = jax.random.randint(ks[0], (), 0, max_diff + 1)
         num_keys = jnp.minimum(difficulty + jax.random.randint(ks[1], (), 0, 2), MAX_KEYS)
