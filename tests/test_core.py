@@ -93,9 +93,6 @@ class ValueProbe(LossTerm):
 
     name = "probe"
 
-    def __init__(self, agent_scale=1.0, own_scale=1.0):
-        self.agent_scale, self.own_scale = agent_scale, own_scale
-
     def init(self, key, net, obs):
         return {"w": jnp.zeros(16), "b": jnp.zeros(())}
 
@@ -104,25 +101,24 @@ class ValueProbe(LossTerm):
 
     def loss(self, ctx, own):
         pred = ctx.out.features @ own["w"] + own["b"]
-        own_term = self.own_scale * ((pred - ctx.batch["ret"]) ** 2).mean()
-        agent_term = self.agent_scale * ctx.hp.coefs["probe_coef"] * (ctx.out.features**2).mean()
+        own_term = ctx.hp.coefs["own_scale"] * ((pred - ctx.batch["ret"]) ** 2).mean()
+        agent_term = ctx.hp.coefs["probe_coef"] * (ctx.out.features**2).mean()
         return agent_term, own_term, {"fit": own_term}
 
 
-def _term_run(agent_scale, own_scale, coef=1.0):
-    cfg = tiny(coefs={"probe_coef": coef})
-    trainer = Trainer(cfg, Algorithm("probe", loss_terms=(ValueProbe(agent_scale, own_scale),)))
-    return _train(trainer, cfg)
-
-
 def test_loss_term_trains_own_params_and_reaches_agent_only_through_agent_term():
-    s1, m1, _ = _term_run(1.0, 1.0)
+    cfg = tiny(coefs={"probe_coef": 1.0, "own_scale": 1.0})
+    trainer = Trainer(cfg, Algorithm("probe", loss_terms=(ValueProbe(),)))
+    hp = batch_hparams(cfg)
+    run = lambda **c: _train(trainer, cfg, hp.replace(coefs={**hp.coefs, **{k: jnp.full(1, v, jnp.float32) for k, v in c.items()}}))
+    s1, m1, _ = run()
     own = s1.terms["probe"][0]
     assert float(jnp.abs(own["w"]).sum()) > 0, "own params must be trained by own optimiser"
     assert "probe/fit" in m1
-    s_big_own, _, _ = _term_run(1.0, 1000.0)
+    s_big_own, _, _ = run(own_scale=1000.0)
     assert _same(s1.params, s_big_own.params), "own_term must not reach the agent"
-    s_no_agent, _, _ = _term_run(1.0, 1.0, coef=0.0)
+    assert not _same(s1.terms, s_big_own.terms)
+    s_no_agent, _, _ = run(probe_coef=0.0)
     assert not _same(s1.params, s_no_agent.params), "agent_term must reach the agent"
 
 
@@ -166,8 +162,7 @@ def test_intrinsic_module_episodic_state_reward_and_own_update():
     s, m, _ = _train(trainer, cfg)
     assert int(s.intr["stepbonus"]["updates"][0]) == trainer.num_updates
     assert np.all(m["stepbonus/reward"] > 0)
-    cfg0 = cfg.replace(int_coef=0.0)
-    s0, _, _ = _train(Trainer(cfg0, Algorithm("bonus", intrinsic=(EpisodeStepBonus(),))), cfg0)
+    s0, _, _ = _train(trainer, cfg, batch_hparams(cfg.replace(int_coef=0.0)))
     assert not _same(s.params, s0.params), "the bonus must change learning"
 
 

@@ -17,30 +17,35 @@ def test_protocol_conformance(name):
     obs_space, act_space = env.observation_space(params), env.action_space(params)
     assert isinstance(obs_space, (Box, Discrete)) and isinstance(act_space, (Box, Discrete))
     chex.clear_trace_counter()
+    reset = jax.vmap(chex.assert_max_traces(lambda k, p: env.reset(k, p), n=1), in_axes=(0, None))
+    step = jax.vmap(chex.assert_max_traces(lambda k, s, a, p: env.step(k, s, a, p), n=1), in_axes=(0, 0, 0, None))
 
     @jax.jit
-    @chex.assert_max_traces(n=1)
-    def reset(keys, params):
-        return jax.vmap(env.reset, in_axes=(0, None))(keys, params)
+    def play(key, params):
+        """reset, then two steps with random actions (one compile for reset and step)."""
+        keys = jax.random.split(key, 3)
+        obs0, state = reset(keys, params)
 
-    @jax.jit
-    @chex.assert_max_traces(n=1)
-    def step(keys, state, action, params):
-        return jax.vmap(env.step, in_axes=(0, 0, 0, None))(keys, state, action, params)
+        def body(state, k):
+            action = jax.vmap(act_space.sample)(jax.random.split(k, 3))
+            out = step(jax.random.split(k, 3), state, action, params)
+            return out[1], out
 
-    keys = jax.random.split(jax.random.PRNGKey(0), 3)
-    obs, state = reset(keys, params)
-    assert obs.shape == (3,) + obs_space.shape and obs.dtype == obs_space.dtype
-    actions = jax.vmap(act_space.sample)(keys)
-    for i in range(2):  # a second call with new values must not retrace
-        obs, state, reward, term, trunc, info = step(jax.random.split(keys[0], 3), state, actions, params)
-        actions = jax.vmap(act_space.sample)(jax.random.split(keys[1 + i % 2], 3))
-    assert obs.shape == (3,) + obs_space.shape and obs.dtype == obs_space.dtype
-    assert reward.shape == (3,) and reward.dtype == jnp.float32
+        state, outs = jax.lax.scan(body, state, jax.random.split(keys[0], 2))
+        return obs0, state, outs
+
+    obs0, state, (obs, _, reward, term, trunc, info) = play(jax.random.PRNGKey(0), params)
+    # other keys and other (traced) params values: the same compiled program
+    play(jax.random.PRNGKey(1), params.replace(max_steps=params.max_steps + 1))
+    assert obs0.shape == (3,) + obs_space.shape and obs0.dtype == obs_space.dtype
+    assert obs.shape == (2, 3) + obs_space.shape and obs.dtype == obs_space.dtype
+    assert reward.shape == (2, 3) and reward.dtype == jnp.float32
     assert term.dtype == jnp.bool_ and trunc.dtype == jnp.bool_
     assert bool(jnp.all(state.time == 2))
+    if isinstance(obs_space, Box):
+        assert bool(obs_space.contains(obs0[0])), "observation outside its space"
     # a level is a pure function of its seed
-    o1, _ = env.reset_to_level(jnp.int32(123), params)
+    o1, _ = jax.jit(env.reset_to_level)(jnp.int32(123), params)
     o2, _ = env.reset_to_level(jnp.int32(123), params)
     np.testing.assert_array_equal(o1, o2)
 
