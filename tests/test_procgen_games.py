@@ -269,7 +269,7 @@ def maze_layouts(mode: str) -> tuple[np.ndarray, ...]:
     return _LAYOUTS[mode]
 
 
-@pytest.mark.parametrize("mode,world", [("easy", 15), ("hard", 25)])
+@pytest.mark.parametrize("mode,world", [("easy", 15), ("hard", 25), ("memory", 31)])
 def test_maze_sizes_centring_start_and_cheese(mode, world):
     free, start, goal = maze_layouts(mode)
     sizes = set()
@@ -427,3 +427,21 @@ def test_other_backgrounds_change_only_the_background():
     cell = ((np.arange(64) + 0.5) * 15 / 64).astype(int)
     wall_px = np.asarray(g.env.tiles(state))[cell[:, None], cell[None, :]] == th.WALL
     assert wall_px.any() and all(np.array_equal(np.asarray(i)[wall_px], np.asarray(g.obs[6])[wall_px]) for i in imgs)
+
+
+def test_maze_memory_mode_is_agent_centred():
+    env, params = registry.make("maze-memory")
+    reset = jax.jit(env.reset_to_level)
+    step = jax.jit(env.step)
+    obs, state = reset(jnp.int32(3), params)
+    assert obs.shape == (64, 64, 3) and state.free.shape == (31, 31)
+    path = solver.bfs_path(np.asarray(state.free), tuple(np.asarray(state.pos)), tuple(np.asarray(state.goal)))
+    assert path is not None
+    obs1, state1, *_ = step(jax.random.PRNGKey(0), state, jnp.int32(solver.path_actions(path)[0]), params)
+    # the agent stays in the centre cell of the view while the maze moves under it
+    atlas = np.asarray(env.renderer.atlas).reshape(th.NUM_PALETTES, th.NUM_TILES, -1, 4)
+    colour = atlas[int(state.theme.palette), th.AGENT_L, 8 * 16 + 9, :3]
+    for img in (obs, obs1):
+        hits = np.argwhere(np.all(np.asarray(img) == colour, axis=-1))
+        assert len(hits) and hits.min() >= 28 and hits.max() < 36
+    assert not np.array_equal(obs, obs1)

@@ -57,9 +57,9 @@ def grid_move(action: jax.Array) -> tuple[jax.Array, jax.Array]:
     return (-vy).astype(jnp.int32), vx.astype(jnp.int32)
 
 
-def check_mode(distribution_mode: str) -> None:
-    if distribution_mode not in DISTRIBUTION_MODES:
-        raise ValueError(f"unknown distribution_mode {distribution_mode!r}; valid: {', '.join(DISTRIBUTION_MODES)}")
+def check_mode(distribution_mode: str, valid: tuple[str, ...] = DISTRIBUTION_MODES) -> None:
+    if distribution_mode not in valid:
+        raise ValueError(f"unknown distribution_mode {distribution_mode!r}; valid: {', '.join(valid)}")
 
 
 class ProcgenGame(Environment):

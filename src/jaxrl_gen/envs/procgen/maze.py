@@ -7,6 +7,9 @@ random other free cell. One cell per step; of Procgen's 15 actions, diagonals mo
 4 and 9..14 do nothing. Reaching the cheese gives 10 and ends the episode; the timeout is 500
 steps (a truncation). The level's theme (background, palette) is drawn from its seed
 independently of the layout.
+
+``distribution_mode="memory"`` is Procgen's memory mode: mazes of size 3..31 in a 31x31 world,
+seen through an agent-centred window of 8x8 cells (8 px each), so the maze is partially observed.
 """
 
 from __future__ import annotations
@@ -20,7 +23,8 @@ from jaxrl_gen.envs.procgen import themes as th
 from jaxrl_gen.envs.procgen.base import OBS_SIZE, ProcgenGame, ProcgenParams, ProcgenState, check_mode, grid_move
 from jaxrl_gen.envs.procgen.render import TileRenderer
 
-WORLD_DIM = {"easy": 15, "hard": 25}
+WORLD_DIM = {"easy": 15, "hard": 25, "memory": 31}
+MEMORY_VIEW = 8  # cells across the agent-centred view in memory mode
 REWARD = 10.0
 
 
@@ -31,12 +35,12 @@ class MazeState(ProcgenState):
 
 
 class Maze(ProcgenGame):
-    """Procgen Maze. ``distribution_mode`` ("easy"/"hard") fixes the world size (a shape)."""
+    """Procgen Maze. ``distribution_mode`` ("easy"/"hard"/"memory") fixes the world size (a shape)."""
 
     name = "maze"
 
     def __init__(self, distribution_mode: str = "easy"):
-        check_mode(distribution_mode)
+        check_mode(distribution_mode, tuple(WORLD_DIM))
         self.distribution_mode = distribution_mode
         self.world = WORLD_DIM[distribution_mode]
         self.nodes = (self.world + 1) // 2
@@ -84,4 +88,6 @@ class Maze(ProcgenGame):
 
     def render(self, state: MazeState, theme: th.Theme | None = None, size: int = OBS_SIZE) -> jax.Array:
         theme = state.theme if theme is None else theme
+        if self.distribution_mode == "memory":
+            return self.renderer.scrolled(self.tiles(state), state.pos, theme, MEMORY_VIEW, size)
         return self.renderer.full_view(self.tiles(state), theme, size)
