@@ -88,7 +88,8 @@ def main(argv: list[str] | None = None) -> None:
     ap.add_argument("--size", type=int, default=128, help="render size of the gallery images (obs are 64)")
     args = ap.parse_args(argv)
     written = []
-    for env, tag in [(Maze("easy"), "maze_easy"), (Maze("hard"), "maze_hard"), (Heist("easy"), "heist_easy"),
+    for env, tag in [(Maze("easy"), "maze_easy"), (Maze("hard"), "maze_hard"), (Maze("memory"), "maze_memory"),
+                     (Heist("easy"), "heist_easy"),
                      (Heist("hard"), "heist_hard"), (LongMaze("easy"), "longmaze_easy")]:
         written += game_gallery(env, tag, args.out, args.size)
     written.append(longmaze_lengths(args.out, args.size))
