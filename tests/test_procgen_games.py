@@ -122,16 +122,15 @@ def test_rerender_under_another_theme(name):
     assert np.array_equal(img_own, g.obs[1])
     assert (np.asarray(img_own) != np.asarray(img_other)).mean() > 0.2
     chex.assert_trees_all_equal(before, jax.tree_util.tree_map(np.asarray, state))
-    # stepping the re-themed state: same dynamics and reward, observation in the new theme
+    # a whole solved episode from the re-themed state: same states and rewards (the +10 included),
+    # every observation drawn in the new theme
     actions = plan(name, state)
-    a = jnp.int32(actions[0])
-    k = jax.random.PRNGKey(3)
-    o1, s1, r1, t1, _, _ = g.step(k, state, a, g.params)
-    o2, s2, r2, t2, _, _ = g.step(k, state.replace(theme=other), a, g.params)
-    chex.assert_trees_all_equal(s1.replace(theme=other), s2)
-    assert float(r1) == float(r2) and bool(t1) == bool(t2)
-    assert np.array_equal(o2, g.render(s1, other))
-    assert not np.array_equal(o1, o2)
+    own, themed = g.play(state, actions), g.play(state.replace(theme=other), actions)
+    assert [t[2] for t in own] == [t[2] for t in themed] and own[-1][2] == 10.0
+    assert [t[3] for t in own] == [t[3] for t in themed]
+    for (o1, s1, *_), (o2, s2, *_) in zip(own, themed):
+        chex.assert_trees_all_equal(s1.replace(theme=other), s2)
+        assert np.array_equal(o2, g.render(s1, other)) and not np.array_equal(o1, o2)
 
 
 @pytest.mark.parametrize("name", GAMES)
