@@ -22,6 +22,8 @@ from jaxrl_gen.envs.wrappers import AutoReset, OptimisticVecEnv, VecEnv
 
 TASKS = ("maze", "heist", "longmaze")
 RESETS = ("auto", "optimistic")
+#: what ``run`` measures by default: every game with auto-reset, and Maze with optimistic reset too
+DEFAULT = (("maze", "auto"), ("maze", "optimistic"), ("heist", "auto"), ("longmaze", "auto"))
 
 
 def make_rollout(task: str, num_envs: int, num_steps: int, reset: str = "auto"):
@@ -54,30 +56,38 @@ def make_rollout(task: str, num_envs: int, num_steps: int, reset: str = "auto"):
     return jax.jit(rollout)
 
 
-def run(batch_sizes: list[int], num_steps: int, tasks: tuple[str, ...] = TASKS,
-        resets: tuple[str, ...] = ("auto",)) -> list[dict[str, Any]]:
-    """Rows ``{task, num_envs, steps_per_s, compile_s, reset, device}``, compile time apart."""
+def run(batch_sizes: list[int], num_steps: int, tasks: tuple[str, ...] | None = None,
+        resets: tuple[str, ...] | None = None) -> list[dict[str, Any]]:
+    """Rows ``{task, num_envs, steps_per_s, compile_s, reset, device}``, compile time apart.
+
+    ``tasks`` x ``resets`` (preset names x ``auto``/``optimistic``) default to :data:`DEFAULT`.
+    Optimistic rows (``OptimisticVecEnv``, 1/16 of the envs' levels generated per step) are named
+    ``<task>/optimistic``.
+    """
+    if tasks is None and resets is None:
+        variants = list(DEFAULT)
+    else:
+        variants = [(t, r) for t in (tasks or TASKS) for r in (resets or ("auto",))]
     rows = []
-    for task in tasks:
-        for reset in resets:
-            for n in batch_sizes:
-                fn = make_rollout(task, n, num_steps, reset)
-                key = jax.random.PRNGKey(0)
-                t0 = time.perf_counter()
-                compiled = fn.lower(key).compile()
-                compile_s = time.perf_counter() - t0
-                compiled(key).block_until_ready()  # warm-up
-                t0 = time.perf_counter()
-                compiled(jax.random.PRNGKey(1)).block_until_ready()
-                dt = time.perf_counter() - t0
-                rows.append({
-                    "task": task if reset == "auto" else f"{task}/{reset}",
-                    "num_envs": n,
-                    "steps_per_s": n * num_steps / dt,
-                    "compile_s": compile_s,
-                    "reset": reset,
-                    "device": jax.devices()[0].device_kind,
-                })
+    for task, reset in variants:
+        for n in batch_sizes:
+            fn = make_rollout(task, n, num_steps, reset)
+            key = jax.random.PRNGKey(0)
+            t0 = time.perf_counter()
+            compiled = fn.lower(key).compile()
+            compile_s = time.perf_counter() - t0
+            compiled(key).block_until_ready()  # warm-up
+            t0 = time.perf_counter()
+            compiled(jax.random.PRNGKey(1)).block_until_ready()
+            dt = time.perf_counter() - t0
+            rows.append({
+                "task": task if reset == "auto" else f"{task}/{reset}",
+                "num_envs": n,
+                "steps_per_s": n * num_steps / dt,
+                "compile_s": compile_s,
+                "reset": reset,
+                "device": jax.devices()[0].device_kind,
+            })
     return rows
 
 
@@ -93,12 +103,14 @@ def main(argv: list[str] | None = None) -> None:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--batch-sizes", type=int, nargs="+", default=[64, 1024, 4096, 16384])
     ap.add_argument("--num-steps", type=int, default=100)
-    ap.add_argument("--tasks", nargs="+", default=list(TASKS), help=f"preset names, e.g. {', '.join(TASKS)}")
-    ap.add_argument("--resets", nargs="+", default=["auto"], choices=list(RESETS))
+    ap.add_argument("--tasks", nargs="+", help=f"preset names, e.g. {', '.join(TASKS)} (default: all games)")
+    ap.add_argument("--resets", nargs="+", choices=list(RESETS), help="default: auto (and optimistic for maze)")
     args = ap.parse_args(argv)
-    for t in args.tasks:
+    for t in args.tasks or ():
         registry.get_preset(t)  # unknown names fail before any compile
-    print(table(run(args.batch_sizes, args.num_steps, tuple(args.tasks), tuple(args.resets))))
+    tasks = tuple(args.tasks) if args.tasks else None
+    resets = tuple(args.resets) if args.resets else None
+    print(table(run(args.batch_sizes, args.num_steps, tasks, resets)))
 
 
 if __name__ == "__main__":
