@@ -25,10 +25,18 @@ def in_rect(x: jax.Array, y: jax.Array, top: jax.Array, size: jax.Array) -> jax.
     return (x >= top[0]) & (x < top[0] + size[0]) & (y >= top[1]) & (y < top[1] + size[1])
 
 
+def choose_index(key: jax.Array, mask: jax.Array) -> jax.Array:
+    """A uniformly random flat index among the True entries of ``mask`` (one random number: the
+    rank r of the chosen entry, found as the first place where the running count exceeds r)."""
+    flat = mask.reshape(-1)
+    count = jnp.sum(flat, dtype=jnp.int32)
+    r = jax.random.randint(key, (), 0, jnp.maximum(count, 1))
+    return jnp.argmax(jnp.cumsum(flat, dtype=jnp.int32) > r)
+
+
 def choose_cell(key: jax.Array, mask: jax.Array) -> tuple[jax.Array, jax.Array]:
     """A uniformly random ``(x, y)`` among the True cells of ``mask`` and whether there was one."""
-    u = jax.random.uniform(key, mask.shape)
-    flat = jnp.argmax(jnp.where(mask, u, -1.0).reshape(-1))
+    flat = choose_index(key, mask)
     h = mask.shape[1]
     return jnp.stack([flat // h, flat % h]).astype(jnp.int32), jnp.any(mask)
 
@@ -46,19 +54,15 @@ def place_agent(key: jax.Array, grid: jax.Array, allowed: jax.Array, front_check
     empty or a wall, i.e. uniform over the (cell, direction) pairs with that property.
     """
     w, h = grid.shape
-    x, y = coords(w, h)
     ok = allowed & (grid == E.EMPTY)
     if front_check:
-        vec = E.DIR_TO_VEC
+        padded = jnp.pad(grid, 1, constant_values=E.WALL_CODE)
         fronts = []
-        for d in range(4):
-            fx = jnp.clip(x + vec[d, 0], 0, w - 1)
-            fy = jnp.clip(y + vec[d, 1], 0, h - 1)
-            f = grid[fx, fy]
+        for dx, dy in E.DIR_TO_VEC:
+            f = padded[1 + dx: 1 + dx + w, 1 + dy: 1 + dy + h]
             fronts.append(ok & ((f == E.EMPTY) | (E.cell_type(f) == E.WALL)))
         pairs = jnp.stack(fronts, -1)  # [W, H, 4]
-        u = jax.random.uniform(key, pairs.shape)
-        flat = jnp.argmax(jnp.where(pairs, u, -1.0).reshape(-1))
+        flat = choose_index(key, pairs)
         cell, d = flat // 4, flat % 4
         return jnp.stack([cell // h, cell % h]).astype(jnp.int32), d.astype(jnp.int32)
     k1, k2 = jax.random.split(key)

@@ -97,6 +97,10 @@ class KeyCorridor(E.MiniGridEnv):
         # walls between neighbouring rooms: (room a, room b, wall index from a); rooms are i + 3 j
         self.edges = [((i, j), (i + 1, j), 0) for j in range(num_rows) for i in range(2)]
         self.edges += [((i, j), (i, j + 1), 1) for j in range(num_rows - 1) for i in range(3)]
+        s = room_size - 1
+        self._hallway = np.zeros((self.width, self.height), bool)
+        for j in range(1, num_rows):  # remove_wall(1, j, 3)
+            self._hallway[s + 1: 2 * s, j * s] = True
 
     def generate(self, key):
         L, R, s = self.layout, self.num_rows, self.room_size - 1
@@ -104,9 +108,7 @@ class KeyCorridor(E.MiniGridEnv):
         doors = L.sample_doors(kd)
         grid = L.walls()
         # the middle column becomes a hallway
-        for j in range(1, R):
-            for t in range(1, self.room_size - 1):
-                grid = grid.at[s + t, j * s].set(E.EMPTY)
+        grid = jnp.where(jnp.asarray(self._hallway), E.EMPTY, grid)
         room_idx = jax.random.randint(kr, (), 0, R)
         lock_color = jax.random.randint(kc, (), 0, E.NUM_COLORS)
         lock_pos = jnp.stack([jnp.int32(2 * s), doors[0][1, room_idx]])
@@ -121,44 +123,38 @@ class KeyCorridor(E.MiniGridEnv):
 
     def _connect_all(self, key, grid, doors, room_idx):
         """``RoomGrid.connect_all``: while some room is unreachable, add a closed door of random
-        colour on a uniformly random wall that has none and touches no locked room."""
+        colour on a uniformly random wall that has none and touches no locked room.
+
+        Drawing valid walls uniformly one at a time, without replacement, is taking them in a
+        uniformly random order; the loop stops at the shortest prefix of that order that connects
+        every room. Each room's "time of connection" is a minimax path length over the room graph
+        (wall weight = its rank in the order; hallway and locked door weight 0), so the prefix is
+        the largest of these times; the walls ranked up to it get doors.
+        """
         R, L = self.num_rows, self.layout
-        n_rooms = 3 * R
+        n_rooms, n_edges = 3 * R, len(self.edges)
         ea = np.array([a[0] + 3 * a[1] for a, _, _ in self.edges])
         eb = np.array([b[0] + 3 * b[1] for _, b, _ in self.edges])
         epos = jnp.stack([L.door_pos(doors, a[0], a[1], k) for a, _, k in self.edges])
         hallway = jnp.asarray(np.array([a[0] == 1 and k == 1 for a, _, k in self.edges]))
         locked_room = 2 + 3 * room_idx
-        lock_edge = (ea == 1 + 3 * room_idx) & (eb == locked_room)
-        blocked = (ea == locked_room) | (eb == locked_room)
-        start = jnp.zeros(n_rooms, jnp.bool_).at[1 + 3 * (R // 2)].set(True)
-
-        ends = jnp.asarray(np.eye(n_rooms, dtype=bool)[ea] | np.eye(n_rooms, dtype=bool)[eb])
-
-        def reach_all(conn):
-            reach = start
-            for _ in range(n_rooms):
-                via = conn & jnp.any(ends & reach[None, :], 1)
-                reach = reach | jnp.any(ends & via[:, None], 0)
-            return jnp.all(reach)
-
-        def body(t, c):
-            conn, grid = c
-            kt = jax.random.fold_in(key, t)
-            k1, k2 = jax.random.split(kt)
-            need = ~reach_all(conn)
-            valid = ~conn & ~blocked
-            u = jax.random.uniform(k1, valid.shape)
-            e = jnp.argmax(jnp.where(valid, u, -1.0))
-            add = need & valid[e]
-            color = jax.random.randint(k2, (), 0, E.NUM_COLORS)
-            p = epos[e]
-            grid = grid.at[p[0], p[1]].set(jnp.where(add, E.door(color, E.CLOSED), grid[p[0], p[1]]))
-            return conn.at[e].set(conn[e] | add), grid
-
-        conn0 = hallway | lock_edge
-        _, grid = jax.lax.fori_loop(0, len(self.edges), body, (conn0, grid))
-        return grid
+        lock_edge = (jnp.asarray(ea) == 1 + 3 * room_idx) & (jnp.asarray(eb) == locked_room)
+        valid = ~hallway & ~lock_edge & (jnp.asarray(ea) != locked_room) & (jnp.asarray(eb) != locked_room)
+        k_order, k_col = jax.random.split(key)
+        u = jnp.where(valid, jax.random.uniform(k_order, (n_edges,)), 2.0)
+        rank = jnp.argsort(jnp.argsort(u)) + 1  # 1 = first wall drawn
+        big = n_edges + 1
+        weight = jnp.where(hallway | lock_edge, 0, jnp.where(valid, rank, big))
+        t = jnp.full(n_rooms, big).at[1 + 3 * (R // 2)].set(0)
+        for _ in range(n_rooms - 1):
+            via_a = jnp.maximum(t[eb], weight)  # reach a through b
+            via_b = jnp.maximum(t[ea], weight)
+            t = t.at[ea].min(via_a).at[eb].min(via_b)
+        stop = jnp.max(t)
+        colors = jax.random.randint(k_col, (n_edges,), 0, E.NUM_COLORS)
+        add = valid & (rank <= stop)
+        cur = grid[epos[:, 0], epos[:, 1]]
+        return grid.at[epos[:, 0], epos[:, 1]].set(jnp.where(add, E.door(colors, E.CLOSED), cur))
 
 
 class ObstructedMaze(E.MiniGridEnv):
