@@ -77,9 +77,10 @@ def other_backgrounds(theme: Theme, key: jax.Array, num: int) -> Theme:
     """``num`` themes (a batched :class:`Theme`) equal to ``theme`` except for the background, drawn
     uniformly from the non-black backgrounds other than its own: the "same observation, another
     background" variants that the DrAC/IDAAC robustness metrics compare."""
-    own = jnp.clip(theme.background, 1, NUM_BACKGROUNDS - 1)
-    draw = jax.random.randint(key, (num,), 1, NUM_BACKGROUNDS - 1, dtype=jnp.int32)
-    bg = jnp.where(draw >= own, draw + 1, draw)
+    own = theme.background
+    choices = jnp.where(own > 0, NUM_BACKGROUNDS - 2, NUM_BACKGROUNDS - 1)
+    draw = 1 + jnp.floor(jax.random.uniform(key, (num,)) * choices).astype(jnp.int32)
+    bg = jnp.where((own > 0) & (draw >= own), draw + 1, draw)
     return Theme(bg, jnp.broadcast_to(theme.palette, (num,)), jnp.broadcast_to(theme.offset, (num,)))
 
 
