@@ -43,6 +43,12 @@ def parser() -> argparse.ArgumentParser:
     p.add_argument("--config", metavar="FILE", help="TOML or YAML file of options (command line wins)")
     p.add_argument("--resume", metavar="DIR", help="continue the stopped run in DIR from its checkpoint")
     p.add_argument("--no-progress", action="store_true", help="do not print the progress line")
+    p.add_argument("--sweep", nargs="+", metavar="KEY=SPEC", default=[],
+                   help="sweep, e.g. lr=1e-4,3e-4 ent_coef=0,0.01 or lr=loguniform(1e-5,1e-2); traced keys "
+                        "share one program, static keys split into one program per combination (see jaxrl_gen.sweep)")
+    p.add_argument("--sweep-samples", type=int, metavar="N", help="random-search draws for distribution specs")
+    p.add_argument("--max-memory", metavar="SIZE", help="device memory a sweep program may use, e.g. 8G "
+                   "(default: what the device has); larger sweeps are split into several programs")
     defaults = Config()
     for name, f in FIELDS.items():
         d = getattr(defaults, name)
@@ -55,35 +61,63 @@ def parser() -> argparse.ArgumentParser:
 
 
 def resolve(argv: Sequence[str] | None = None) -> tuple[Config, argparse.Namespace]:
-    """Parse arguments into a validated config (raises ConfigError on bad input)."""
+    """Parse arguments into a validated config (raises ConfigError on bad input).
+
+    The sweep (if any) is parsed too and left in ``args.sweep_dims`` / ``args.sweep_samples``."""
     from jaxrl_gen.algos.registry import config_for, validate
 
     args = parser().parse_args(argv)
     cli = {k: v for k, v in vars(args).items() if k in FIELDS}
     file_opts: dict[str, Any] = load_file(args.config) if args.config else {}
-    file_opts.pop("sweep", None)
+    sweep_table = file_opts.pop("sweep", None)
     algo = cli.get("algo") or file_opts.get("algo") or Config().algo
     cfg = config_for(algo, file_opts)
     from jaxrl_gen.config import build
 
     cfg = build(cli, cfg)
     validate(cfg)
+    from jaxrl_gen import sweep
+
+    dims, samples = sweep.parse_table(sweep_table) if sweep_table else ([], None)
+    if args.sweep:
+        cli_dims = sweep.parse_cli(args.sweep)
+        dims = [d for d in dims if d.key not in {c.key for c in cli_dims}] + cli_dims
+    args.sweep_dims = dims
+    args.sweep_samples = args.sweep_samples if args.sweep_samples is not None else samples
+    if dims:
+        # validate every program's config now, before anything compiles
+        sweep.group(cfg, sweep.expand(dims, args.sweep_samples, cfg.seed))
+    args.max_memory_bytes = sweep.parse_memory(args.max_memory) if args.max_memory else None
     return cfg, args
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    from pathlib import Path
+
     try:
         cfg, args = resolve(argv)
-        if args.resume:
+        sweep_resume = bool(args.resume) and (Path(args.resume) / "sweep.json").exists()
+        if args.resume and not sweep_resume:
             from jaxrl_gen.rundir import RunDir
 
             cfg, _ = RunDir(args.resume).read_config()
     except (ConfigError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
-    from jaxrl_gen.launch import train_run
-
     import jax
+
+    from jaxrl_gen.launch import default_run_dir, train_run
+
+    if args.sweep_dims or sweep_resume:
+        from jaxrl_gen.sweep import run_sweep
+
+        out = args.resume or cfg.out or str(default_run_dir(cfg)) + "-sweep"
+        res = run_sweep(cfg, args.sweep_dims, args.sweep_samples, out, args.max_memory_bytes,
+                        resume=sweep_resume, progress=not args.no_progress)
+        state = "interrupted (continue with --resume)" if res["interrupted"] else "done"
+        print(f"sweep {state}: {len(res['settings'])} setting(s); results: {out}/ "
+              f"(summarise with: python -m jaxrl_gen.report {out})")
+        return 130 if res["interrupted"] else 0
 
     print(f"[jaxrl_gen] {cfg.algo} on {cfg.env}: {cfg.num_seeds} seed(s) x {cfg.num_envs} envs x "
           f"{cfg.num_steps} steps, {cfg.total_steps:,} env steps per seed, device {jax.devices()[0].device_kind}",

@@ -108,7 +108,10 @@ def chunk_rows(metrics: dict[str, np.ndarray], evals: dict[str, np.ndarray], sta
     for i in range(k):
         update = start_update + i
         for r, info in enumerate(run_info):
-            row = {"update": update, "env_steps": (update + 1) * steps_per_update, **info}
+            if info.get("pad"):
+                continue  # a padding copy of a run, there to keep one program shape
+            row = {"update": update, "env_steps": (update + 1) * steps_per_update,
+                   **{k: v for k, v in info.items() if k != "pad"}}
             row.update({n: _clean(v[i, r]) for n, v in metrics.items()})
             if i == k - 1:
                 row.update({n: _clean(v[r]) for n, v in evals.items()})
