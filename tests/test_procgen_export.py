@@ -1,8 +1,9 @@
-"""Recording and exporting episodes (PNG, PNG strip, GIF)."""
+"""Recording and exporting episodes (PNG, PNG strip, GIF, MP4)."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from PIL import Image
 
 from jaxrl_gen.envs.procgen import Maze, export, make_theme, solver
@@ -28,3 +29,16 @@ def test_record_a_solved_episode_and_export_it(tmp_path):
     with Image.open(strip) as im:
         n = len(frames[::4]) + (1 if (len(frames) - 1) % 4 else 0)
         assert im.size == (n * 98 + 2, 100)
+
+
+@pytest.mark.filterwarnings("ignore:os.fork")  # ffmpeg runs as a subprocess (fork + exec)
+def test_mp4_export(tmp_path):
+    imageio_ffmpeg = pytest.importorskip("imageio_ffmpeg")
+    frames = np.zeros((6, 64, 64, 3), np.uint8)
+    frames[:, :, :, 0] = np.arange(6)[:, None, None] * 40
+    path = export.save_mp4(frames, tmp_path / "ep.mp4", fps=5)
+    reader = imageio_ffmpeg.read_frames(str(path))
+    meta = next(reader)
+    assert tuple(meta["size"]) == (64, 64)
+    decoded = [np.frombuffer(f, np.uint8).reshape(64, 64, 3) for f in reader]
+    assert len(decoded) == 6 and abs(int(decoded[-1][..., 0].mean()) - 200) < 12

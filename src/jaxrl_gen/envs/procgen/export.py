@@ -1,5 +1,5 @@
 """Episodes as pictures for people: record frames (optionally at a larger resolution) and write
-PNGs, PNG strips, image grids and GIFs (Pillow)."""
+PNGs, PNG strips, image grids and GIFs (Pillow), and MP4s (needs the optional ``imageio-ffmpeg``)."""
 
 from __future__ import annotations
 
@@ -84,4 +84,25 @@ def save_gif(frames: Sequence[np.ndarray] | np.ndarray, path: str | Path, fps: i
     frames += [frames[-1]] * hold_last
     imgs = [Image.fromarray(f) for f in frames]
     imgs[0].save(path, save_all=True, append_images=imgs[1:], duration=int(1000 / fps), loop=0, optimize=True)
+    return path
+
+
+def save_mp4(frames: Sequence[np.ndarray] | np.ndarray, path: str | Path, fps: int = 15) -> Path:
+    """An H.264 MP4 of the frames (needs ``pip install imageio-ffmpeg``; frame sides are padded
+    to even sizes as the codec requires)."""
+    try:
+        import imageio_ffmpeg
+    except ImportError as e:  # an optional dependency, so say how to get it
+        raise ImportError("save_mp4 needs imageio-ffmpeg: pip install imageio-ffmpeg (or use save_gif)") from e
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    frames = np.asarray(frames, np.uint8)
+    h, w = frames.shape[1] + frames.shape[1] % 2, frames.shape[2] + frames.shape[2] % 2
+    frames = np.pad(frames, ((0, 0), (0, h - frames.shape[1]), (0, w - frames.shape[2]), (0, 0)))
+    writer = imageio_ffmpeg.write_frames(str(path), (w, h), fps=fps, codec="libx264", pix_fmt_out="yuv420p",
+                                         macro_block_size=1, quality=8)
+    writer.send(None)
+    for f in frames:
+        writer.send(np.ascontiguousarray(f))
+    writer.close()
     return path
