@@ -7,9 +7,12 @@ python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site .
 export PYTHONPATH=/tmp/site:$PWD/src PYTHONUNBUFFERED=1
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
 for suite in "$@"; do
+  echo "=== $suite $(date +%T)"
   case "$suite" in
     env) args="--suites env --batch-sizes 1 64 1024 4096 16384 --num-steps 500" ;;
     train) args="--suites train --train-batch-sizes 64 1024 4096 --train-updates 10" ;;
+    sweep) args="--suites sweep --sweep-runs 1 8 32 128 512 --sweep-envs GridNav-5x5 --sweep-num-envs 64 --train-updates 5" ;;
+    sweepgrid) args="--suites sweep --sweep-runs 1 8 32 128 512 --sweep-envs MultiRoom-N4-S5 --sweep-num-envs 64 --train-updates 5" ;;
     pixel) args="--suites pixel --batch-sizes 64 1024 4096 16384 --num-steps 200" ;;
     minigrid) args="--suites minigrid --batch-sizes 1 64 1024 4096 16384 --num-steps 200" ;;
     *) echo "unknown suite $suite"; continue ;;

@@ -20,7 +20,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-SUITES = ("env", "train", "minigrid", "pixel")
+SUITES = ("env", "train", "sweep", "minigrid", "pixel")
 
 
 def versions() -> dict[str, str]:
@@ -112,6 +112,30 @@ def bench_train(env: str, batch_sizes: list[int], num_seeds: int, updates: int) 
     return rows
 
 
+def bench_sweep(env: str, runs_list: list[int], num_envs: int, updates: int, extra: dict | None = None) -> list[dict[str, Any]]:
+    """Sweep scaling: ``R`` PPO runs (settings x seeds, distinct learning rates) in one program;
+    env-steps/s summed over runs, and compile time."""
+    from jaxrl_gen.algos.core import Trainer, batch_hparams, run_keys
+    from jaxrl_gen.algos.registry import config_for
+
+    rows, base = [], None
+    for n_runs in runs_list:
+        cfg = config_for("ppo", {"env": env, "num_envs": num_envs, "num_steps": 32, "num_seeds": n_runs,
+                                 "log_every": updates, "total_steps": num_envs * 32 * updates, "num_eval_envs": 16,
+                                 **(extra or {})})
+        tr = Trainer(cfg)
+        hp = batch_hparams(cfg)
+        hp = hp.replace(lr=jnp.geomspace(1e-4, 1e-2, n_runs).astype(jnp.float32))
+        state = tr.init(run_keys(cfg), hp)
+        compile_s, run_s = _timed(tr._chunk, state, hp, jnp.int32(0), repeats=2)
+        sps = num_envs * 32 * updates * n_runs / run_s
+        base = base or sps / n_runs
+        rows.append({"suite": "sweep", "task": f"{env} ppo, {n_runs} runs (x{sps / base:.1f} of 1 run)",
+                     "num_envs": num_envs, "runs": n_runs, "steps_per_s": sps, "compile_s": compile_s})
+        print(_fmt(rows[-1]), flush=True)
+    return rows
+
+
 def _fmt(r: dict[str, Any]) -> str:
     lib = r.get("library", "jaxrl_gen")
     return (f"| {r['suite']:<8} | {r['task']:<34} | {lib:<10} | {r['num_envs']:>6} | "
@@ -128,9 +152,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--train-batch-sizes", nargs="+", type=int, default=[16, 64, 256])
     p.add_argument("--train-updates", type=int, default=5)
     p.add_argument("--num-seeds", type=int, default=1)
+    p.add_argument("--sweep-runs", nargs="+", type=int, default=[1, 8, 32, 128, 512])
+    p.add_argument("--sweep-envs", nargs="+", default=["GridNav-5x5"], help="tasks of the sweep suite")
+    p.add_argument("--sweep-num-envs", type=int, default=64, help="envs per run in the sweep suite")
     p.add_argument("--json", metavar="FILE", help="also write the rows as JSON")
     a = p.parse_args(argv)
-    if any(n < 1 for n in a.batch_sizes + a.train_batch_sizes) or a.num_steps < 1:
+    if any(n < 1 for n in a.batch_sizes + a.train_batch_sizes + a.sweep_runs) or a.num_steps < 1:
         print("error: sizes must be >= 1", file=sys.stderr)
         return 2
     print(f"device: {device_name()} | " + ", ".join(f"{k} {v}" for k, v in versions().items()))
@@ -141,6 +168,12 @@ def main(argv: list[str] | None = None) -> int:
         rows += bench_env(a.envs, a.batch_sizes, a.num_steps)
     if "train" in a.suites:
         rows += bench_train("GridNav-5x5", a.train_batch_sizes, a.num_seeds, a.train_updates)
+    if "sweep" in a.suites:
+        for env in a.sweep_envs:
+            # gridworld levels are costly to generate: optimistic reset, as a training run would use
+            extra = {} if env.startswith(("GridNav", "PointMass")) else {"torso": "minigrid", "hidden": [64],
+                                                                          "reset_ratio": 16}
+            rows += bench_sweep(env, a.sweep_runs, a.sweep_num_envs, a.train_updates, extra)
     for suite in ("minigrid", "pixel"):
         if suite in a.suites:
             mod = importlib.import_module(f"jaxrl_gen.benchmarks.{suite}")
