@@ -7,7 +7,8 @@ distinct its result is *the* minimum spanning tree for those weights. We draw th
 permutation of the walls and compute the same tree with Borůvka's algorithm, whose rounds are data
 parallel (every component picks its lightest outgoing wall at once, then components are merged by
 pointer jumping). ``ceil(log2(cells))`` rounds always suffice, so the whole generator is a fixed,
-loop-free program: cheap to ``vmap`` and to run on every auto-reset. ``tests/test_procgen_maze.py``
+loop-free program (the rounds are unrolled, so a GPU never waits on a loop condition): cheap to
+``vmap`` and to run on every auto-reset. ``tests/test_procgen_maze.py``
 checks it edge for edge against a sequential Kruskal on the same order.
 
 Node ``(r, c)`` of a ``rows x cols`` node grid sits at maze cell ``(2r, 2c)``; the maze is
@@ -82,7 +83,7 @@ def spanning_tree(order: jax.Array, kr: jax.Array, kc: jax.Array, rows: int, col
         return parent[label], carved
 
     carved = jnp.zeros(num_edges + 1, jnp.bool_)
-    _, carved = jax.lax.fori_loop(0, steps, round_, (idx, carved))
+    _, carved = jax.lax.fori_loop(0, steps, round_, (idx, carved), unroll=True)
     return carved[:num_edges]
 
 
