@@ -92,6 +92,9 @@ class Config:
     log_every: int = _f(20, "updates per compiled chunk: metrics, evaluation and progress between chunks")
     checkpoint_every: int = _f(1, "chunks between checkpoints")
     out: str = _f("", "run directory (default: runs/<env>-<algo>-<time>)")
+    devices: int = _f(0, "devices to use (0 = all visible); see jaxrl_gen.sharding")
+    parallel: str = _f("auto", "multi-device layout: split the runs, or the env batch of each run (data parallel)",
+                       choices=("auto", "runs", "envs"))
 
     # ------------------------------------------------------------------------------------
     @property

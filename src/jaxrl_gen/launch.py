@@ -107,6 +107,11 @@ def train_run(cfg: Config, run_dir: str | Path | None = None, resume: bool = Fal
         run_info = [{"run": i, "seed": cfg.seed + i, "setting": 0} for i in range(n_runs)]
     keys = run_keys(cfg, n_runs) if hparams is None else jax.vmap(jax.random.PRNGKey)(
         jnp.asarray([r["seed"] for r in run_info]))
+    from jaxrl_gen.sharding import Placement, choose_layout, resolve_devices
+
+    devices = resolve_devices(cfg.devices)
+    layout = choose_layout(cfg.parallel, len(devices), n_runs, cfg.num_envs)
+    place = Placement(devices, layout, cfg.num_envs)
     state = trainer.init(keys, hp)
     start_chunk = 0
     if resume:
@@ -117,9 +122,12 @@ def train_run(cfg: Config, run_dir: str | Path | None = None, resume: bool = Fal
         rd.truncate_metrics(start_chunk * cfg.log_every)
     else:
         rd.write_config(cfg, {"runs": run_info, "train_levels": vars(trainer.train_levels),
-                              "test_levels": vars(trainer.test_levels), "num_updates": trainer.num_updates})
+                              "test_levels": vars(trainer.test_levels), "num_updates": trainer.num_updates,
+                              "devices": [str(d) for d in devices], "layout": layout})
         if rd.metrics_path.exists():
             rd.metrics_path.unlink()
+    state, hp = place.put(state, hp)
+    state_sh = place.state_shardings(state)
     bar = Progress(trainer.num_updates, progress)
     interrupted = False
     last_rows: list[dict[str, Any]] = []
@@ -129,6 +137,7 @@ def train_run(cfg: Config, run_dir: str | Path | None = None, resume: bool = Fal
             t0 = time.time()
             start = chunk_i * cfg.log_every
             state, metrics, evals = trainer.chunk(state, hp, jnp.asarray(start, jnp.int32))
+            state = jax.device_put(state, state_sh)  # keep one layout, so the chunk compiles once
             metrics, evals = jax.device_get((metrics, evals))
             last_rows = chunk_rows(metrics, evals, start, trainer.steps_per_update, run_info)
             rd.append_metrics(last_rows)

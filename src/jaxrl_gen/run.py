@@ -88,6 +88,11 @@ def resolve(argv: Sequence[str] | None = None) -> tuple[Config, argparse.Namespa
         # validate every program's config now, before anything compiles
         sweep.group(cfg, sweep.expand(dims, args.sweep_samples, cfg.seed))
     args.max_memory_bytes = sweep.parse_memory(args.max_memory) if args.max_memory else None
+    from jaxrl_gen.sharding import choose_layout, resolve_devices
+
+    n_dev = len(resolve_devices(cfg.devices))
+    if not dims:
+        choose_layout(cfg.parallel, n_dev, cfg.num_seeds, cfg.num_envs)
     return cfg, args
 
 
@@ -100,7 +105,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         if args.resume and not sweep_resume:
             from jaxrl_gen.rundir import RunDir
 
+            # the stored config, on the devices of this machine (a run may move between machines)
+            devices = cfg.devices
             cfg, _ = RunDir(args.resume).read_config()
+            cfg = cfg.replace(devices=devices)
     except (ConfigError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT

@@ -40,7 +40,7 @@ import numpy as np
 
 from jaxrl_gen.config import FIELDS, TRACED, Config, ConfigError, HParams, build
 
-NOT_SWEEPABLE = ("seed", "num_seeds", "out", "log_every", "checkpoint_every")
+NOT_SWEEPABLE = ("seed", "num_seeds", "out", "log_every", "checkpoint_every", "devices", "parallel")
 DISTS = ("loguniform", "uniform", "choice", "randint")
 
 
@@ -262,14 +262,18 @@ def program_bytes(cfg: Config, num_runs: int) -> int:
                - m.alias_size_in_bytes + m.generated_code_size_in_bytes)
 
 
-def plan(cfg: Config, num_runs: int, max_memory: int) -> tuple[int, int, int]:
-    """``(programs, runs_per_program, bytes_per_run)``: the fewest equal programs that fit."""
+def plan(cfg: Config, num_runs: int, max_memory: int, num_devices: int = 1) -> tuple[int, int, int]:
+    """``(programs, runs_per_program, bytes_per_run)``: the fewest equal programs that fit.
+
+    ``max_memory`` is per device; with several devices the runs of a program are split across
+    them, so a program holds ``num_devices`` times as many, rounded to a multiple of the devices."""
     if num_runs == 1:
         return 1, 1, 0
     per_run = max(1, program_bytes(cfg, 1))
-    fit = max(1, max_memory // per_run)
+    fit = max(1, max_memory // per_run) * num_devices
     programs = math.ceil(num_runs / fit)
-    return programs, math.ceil(num_runs / programs), per_run
+    per = math.ceil(num_runs / programs)
+    return programs, math.ceil(per / num_devices) * num_devices if num_runs >= num_devices else per, per_run
 
 
 def parse_memory(text: str) -> int:
@@ -295,11 +299,14 @@ def run_sweep(base: Config, dims: list[Dim], samples: int | None, out: str | Pat
     else:
         settings = expand(dims, samples, base.seed)
         groups = group(base, settings)
+        from jaxrl_gen.sharding import resolve_devices
+
         limit = max_memory or device_memory()
+        n_dev = len(resolve_devices(base.devices))
         parts = []
         for g in groups:
             n_runs = len(g.settings) * base.num_seeds
-            programs, per, per_bytes = plan(g.cfg, n_runs, limit)
+            programs, per, per_bytes = plan(g.cfg, n_runs, limit, n_dev)
             for p in range(programs):
                 parts.append({"config": g.cfg.to_dict(), "static": g.static, "settings": g.settings,
                               "runs": [p * per, min((p + 1) * per, n_runs)], "runs_per_program": per,
