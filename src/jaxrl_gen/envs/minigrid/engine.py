@@ -286,7 +286,8 @@ class MiniGridEnv(Environment):
 
     # --- the protocol ---------------------------------------------------------------------
     def reset_level(self, level: jax.Array, params: MiniGridParams) -> tuple[jax.Array, MiniGridState]:
-        lv = self.generate(jax.random.PRNGKey(level))
+        # the barrier keeps XLA from fusing (and so recomputing) the generator into the view gather
+        lv = jax.lax.optimization_barrier(self.generate(jax.random.PRNGKey(level)))
         state = MiniGridState(
             time=jnp.zeros((), jnp.int32), level=level, grid=lv["grid"].astype(jnp.int32),
             pos=lv["pos"].astype(jnp.int32), dir=jnp.asarray(lv["dir"], jnp.int32),

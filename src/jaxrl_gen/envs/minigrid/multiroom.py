@@ -142,11 +142,12 @@ class MultiRoom(E.MiniGridEnv):
 
     def rooms(self, level: jax.Array) -> dict[str, jax.Array]:
         """The room chain of level ``level`` (tops, sizes, entry doors, count), for statistics."""
-        k_chain = jax.random.split(jax.random.PRNGKey(level), 6)[0]
+        k_chain = jax.random.split(jax.random.PRNGKey(level))[0]
         return room_chain(k_chain, self.num_rooms, self.max_room_size, self.width, self.height, self.lanes)
 
     def generate(self, key):
-        k_chain, k_col, k_tv, k_tvc, k_agent, k_goal = jax.random.split(key, 6)
+        k_chain, k_rest = jax.random.split(key)
+        rng = G.Draws(k_rest, self.num_rooms + 6)
         ch = room_chain(k_chain, self.num_rooms, self.max_room_size, self.width, self.height, self.lanes)
         x, y = G.coords(self.width, self.height)
         top, size = ch["top"], ch["size"]
@@ -157,8 +158,8 @@ class MultiRoom(E.MiniGridEnv):
         border = box & ((x == tx) | (x == ex) | (y == ty) | (y == ey)) & valid[:, None, None]
         grid = jnp.where(jnp.any(border, 0), E.WALL_CODE, E.EMPTY).astype(jnp.int32)
         # door colours: each differs from the previous door's
-        steps = jax.random.randint(k_col, (self.num_rooms,), 0, 5)
-        first = jax.random.randint(jax.random.fold_in(k_col, 1), (), 0, E.NUM_COLORS)
+        steps = rng.int(0, 5, (self.num_rooms,))
+        first = rng.int(0, E.NUM_COLORS)
         colors = (first + jnp.cumsum(jnp.where(jnp.arange(self.num_rooms) > 1, steps + 1, 0))) % E.NUM_COLORS
         for r in range(1, self.num_rooms):
             d = ch["entry"][r]
@@ -166,11 +167,11 @@ class MultiRoom(E.MiniGridEnv):
         room0 = G.in_rect(x, y, top[0], size[0])
         out = {}
         if self.noisy_tv:
-            tv_color = jax.random.randint(k_tvc, (), 0, E.NUM_COLORS)
-            grid, out["tv_pos"] = G.place_obj(k_tv, grid, room0, E.pack(E.BALL, tv_color))
-        pos, direction = G.place_agent(k_agent, grid, room0, front_check=False)
+            tv_color = rng.int(0, E.NUM_COLORS)
+            grid, out["tv_pos"] = G.place_obj(rng.word(), grid, room0, E.pack(E.BALL, tv_color))
+        pos, direction = G.place_agent(rng.word((2,)), grid, room0, front_check=False)
         last = jnp.maximum(ch["count"] - 1, 0)
         goal_area = G.in_rect(x, y, top[last], size[last]) & ~((x == pos[0]) & (y == pos[1]))
-        grid, _ = G.place_obj(k_goal, grid, goal_area, E.GOAL_CODE)
+        grid, _ = G.place_obj(rng.word(), grid, goal_area, E.GOAL_CODE)
         out.update(grid=grid, pos=pos, dir=direction)
         return out

@@ -32,15 +32,14 @@ class RoomGridLayout:
         wall = (x % (self.rs - 1) == 0) | (y % (self.rs - 1) == 0)
         return jnp.asarray(np.where(wall, E.WALL_CODE, E.EMPTY), jnp.int32)
 
-    def sample_doors(self, key: jax.Array) -> tuple[jax.Array, jax.Array]:
+    def sample_doors(self, rng: G.Draws) -> tuple[jax.Array, jax.Array]:
         """Door offsets: ``right[i, j]`` (y of the door on room (i, j)'s east wall) and ``down[i, j]``
         (x of the door on its south wall), each uniform over the wall's inner cells."""
-        k1, k2 = jax.random.split(key)
         s = self.rs - 1
         j = jnp.arange(self.rows)[None, :]
         i = jnp.arange(self.cols)[:, None]
-        right = j * s + jax.random.randint(k1, (self.cols, self.rows), 1, s)
-        down = i * s + jax.random.randint(k2, (self.cols, self.rows), 1, s)
+        right = j * s + rng.int(1, s, (self.cols, self.rows))
+        down = i * s + rng.int(1, s, (self.cols, self.rows))
         return right, down
 
     def door_pos(self, doors: tuple[jax.Array, jax.Array], i: int, j: int, k: int) -> jax.Array:
@@ -67,12 +66,12 @@ class RoomGridLayout:
         ax, ay = self.default_agent
         return jnp.abs(x - ax) + jnp.abs(y - ay) >= 2
 
-    def place_in_room(self, key: jax.Array, grid: jax.Array, i, j, code, exclude: jax.Array | None = None):
+    def place_in_room(self, word: jax.Array, grid: jax.Array, i, j, code, exclude: jax.Array | None = None):
         """``RoomGrid.place_in_room``; ``exclude`` removes further cells from the choice."""
         allowed = self.room_mask(i, j) & self.not_next_to_agent()
         if exclude is not None:
             allowed = allowed & ~exclude
-        return G.place_obj(key, grid, allowed, code)
+        return G.place_obj(word, grid, allowed, code)
 
 
 class KeyCorridor(E.MiniGridEnv):
@@ -104,24 +103,24 @@ class KeyCorridor(E.MiniGridEnv):
 
     def generate(self, key):
         L, R, s = self.layout, self.num_rows, self.room_size - 1
-        kd, kr, kc, kb, kbp, kk, kkp, ka, kconn = jax.random.split(key, 9)
-        doors = L.sample_doors(kd)
+        rng = G.Draws(key, 2 * 3 * R + 8 + 2 * len(self.edges))
+        doors = L.sample_doors(rng)
         grid = L.walls()
         # the middle column becomes a hallway
         grid = jnp.where(jnp.asarray(self._hallway), E.EMPTY, grid)
-        room_idx = jax.random.randint(kr, (), 0, R)
-        lock_color = jax.random.randint(kc, (), 0, E.NUM_COLORS)
+        room_idx = rng.int(0, R)
+        lock_color = rng.int(0, E.NUM_COLORS)
         lock_pos = jnp.stack([jnp.int32(2 * s), doors[0][1, room_idx]])
         grid = grid.at[lock_pos[0], lock_pos[1]].set(E.door(lock_color, E.LOCKED))
-        ball = E.pack(E.BALL, jax.random.randint(kb, (), 0, E.NUM_COLORS))
-        grid, _ = L.place_in_room(kbp, grid, 2, room_idx, ball)
-        key_row = jax.random.randint(kk, (), 0, R)
-        grid, _ = L.place_in_room(kkp, grid, 0, key_row, E.pack(E.KEY, lock_color))
-        pos, direction = G.place_agent(ka, grid, L.room_mask(1, R // 2), front_check=True)
-        grid = self._connect_all(kconn, grid, doors, room_idx)
+        ball = E.pack(E.BALL, rng.int(0, E.NUM_COLORS))
+        grid, _ = L.place_in_room(rng.word(), grid, 2, room_idx, ball)
+        key_row = rng.int(0, R)
+        grid, _ = L.place_in_room(rng.word(), grid, 0, key_row, E.pack(E.KEY, lock_color))
+        pos, direction = G.place_agent(rng.word((2,)), grid, L.room_mask(1, R // 2), front_check=True)
+        grid = self._connect_all(rng, grid, doors, room_idx)
         return {"grid": grid, "pos": pos, "dir": direction, "target": ball}
 
-    def _connect_all(self, key, grid, doors, room_idx):
+    def _connect_all(self, rng, grid, doors, room_idx):
         """``RoomGrid.connect_all``: while some room is unreachable, add a closed door of random
         colour on a uniformly random wall that has none and touches no locked room.
 
@@ -140,9 +139,11 @@ class KeyCorridor(E.MiniGridEnv):
         locked_room = 2 + 3 * room_idx
         lock_edge = (jnp.asarray(ea) == 1 + 3 * room_idx) & (jnp.asarray(eb) == locked_room)
         valid = ~hallway & ~lock_edge & (jnp.asarray(ea) != locked_room) & (jnp.asarray(eb) != locked_room)
-        k_order, k_col = jax.random.split(key)
-        u = jnp.where(valid, jax.random.uniform(k_order, (n_edges,)), 2.0)
-        rank = jnp.argsort(jnp.argsort(u)) + 1  # 1 = first wall drawn
+        u = jnp.where(valid, rng.word((n_edges,)), jnp.iinfo(jnp.int32).max)
+        # 1 = first wall drawn (pairwise comparisons: cheaper than sorting under vmap)
+        idx = jnp.arange(n_edges)
+        before = (u[None, :] < u[:, None]) | ((u[None, :] == u[:, None]) & (idx[None, :] < idx[:, None]))
+        rank = jnp.sum(before, 1) + 1
         big = n_edges + 1
         weight = jnp.where(hallway | lock_edge, 0, jnp.where(valid, rank, big))
         t = jnp.full(n_rooms, big).at[1 + 3 * (R // 2)].set(0)
@@ -151,7 +152,7 @@ class KeyCorridor(E.MiniGridEnv):
             via_b = jnp.maximum(t[ea], weight)
             t = t.at[ea].min(via_a).at[eb].min(via_b)
         stop = jnp.max(t)
-        colors = jax.random.randint(k_col, (n_edges,), 0, E.NUM_COLORS)
+        colors = rng.int(0, E.NUM_COLORS, (n_edges,))
         add = valid & (rank <= stop)
         cur = grid[epos[:, 0], epos[:, 1]]
         return grid.at[epos[:, 0], epos[:, 1]].set(jnp.where(add, E.door(colors, E.CLOSED), cur))
@@ -197,7 +198,7 @@ class ObstructedMaze(E.MiniGridEnv):
             return E.pack(E.BOX, E.GREY, 0, E.KEY, color)
         return E.pack(E.KEY, color)
 
-    def _locked_door(self, key, grid, doors, room, k, color, clear_next=None):
+    def _locked_door(self, word, grid, doors, room, k, color, clear_next=None):
         """ObstructedMaze's ``add_door(locked=True)``: door, blocking ball, key (maybe boxed)."""
         L = self.layout
         p = L.door_pos(doors, room[0], room[1], k)
@@ -209,23 +210,21 @@ class ObstructedMaze(E.MiniGridEnv):
         if clear_next is not None:
             x, y = G.coords(L.width, L.height)
             exclude = (x == clear_next[0]) & (y == clear_next[1])
-        grid, _ = L.place_in_room(key, grid, room[0], room[1], self._key_obj(color), exclude)
+        grid, _ = L.place_in_room(word, grid, room[0], room[1], self._key_obj(color), exclude)
         return grid
 
     def generate(self, key):
         L = self.layout
-        kd, kp, kobj, kball, kroom, ka = jax.random.split(key, 6)
-        doors = L.sample_doors(kd)
+        rng = G.Draws(key, 2 * L.rows * L.cols + E.NUM_COLORS + 2 * max(self.quarters, 1) + 5)
+        doors = L.sample_doors(rng)
         grid = L.walls()
-        dc = jax.random.permutation(kp, E.NUM_COLORS)
+        dc = G.permutation(rng, E.NUM_COLORS)
         target = E.pack(E.BALL, E.BLUE)
-        ko = jax.random.split(kobj, 8)
         if self.quarters == 0:
-            grid = self._locked_door(ko[0], grid, doors, (0, 0), 0, dc[0])
-            grid, _ = L.place_in_room(kball, grid, 1, 0, target)
-            pos, direction = G.place_agent(ka, grid, L.room_mask(0, 0), front_check=True)
+            grid = self._locked_door(rng.word(), grid, doors, (0, 0), 0, dc[0])
+            grid, _ = L.place_in_room(rng.word(), grid, 1, 0, target)
+            pos, direction = G.place_agent(rng.word((2,)), grid, L.room_mask(0, 0), front_check=True)
             return {"grid": grid, "pos": pos, "dir": direction, "target": target}
-        n = 0
         for i in range(self.quarters):
             side = self.SIDE_ROOMS[i]
             p = L.door_pos(doors, 1, 1, i)
@@ -235,11 +234,10 @@ class ObstructedMaze(E.MiniGridEnv):
             if self.blocked:  # where the second door's blocking ball will go
                 q = L.door_pos(doors, side[0], side[1], k_b)
                 clear = q - jnp.asarray(E.DIR_TO_VEC[k_b])
-            grid = self._locked_door(ko[n], grid, doors, side, k_a, dc[(i - 1) % 6], clear)
-            grid = self._locked_door(ko[n + 1], grid, doors, side, k_b, dc[(i + 1) % 6])
-            n += 2
+            grid = self._locked_door(rng.word(), grid, doors, side, k_a, dc[(i - 1) % 6], clear)
+            grid = self._locked_door(rng.word(), grid, doors, side, k_b, dc[(i + 1) % 6])
         corners = jnp.array(self.CORNERS[: self.quarters])
-        c = corners[jax.random.randint(kroom, (), 0, self.quarters)]
-        grid, _ = L.place_in_room(kball, grid, c[0], c[1], target)
-        pos, direction = G.place_agent(ka, grid, L.room_mask(*self.agent_room), front_check=True)
+        c = corners[rng.int(0, self.quarters)]
+        grid, _ = L.place_in_room(rng.word(), grid, c[0], c[1], target)
+        pos, direction = G.place_agent(rng.word((2,)), grid, L.room_mask(*self.agent_room), front_check=True)
         return {"grid": grid, "pos": pos, "dir": direction, "target": target}
