@@ -20,7 +20,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-SUITES = ("env", "train", "sweep", "minigrid", "pixel")
+SUITES = ("env", "train", "sweep", "split", "minigrid", "pixel")
 
 
 def versions() -> dict[str, str]:
@@ -136,6 +136,32 @@ def bench_sweep(env: str, runs_list: list[int], num_envs: int, updates: int, ext
     return rows
 
 
+def bench_split(env: str, num_envs: int, updates: int, torso: str, reset_ratio: int) -> list[dict[str, Any]]:
+    """Where PPO's time goes: the full training chunk vs the environment alone (same envs, same
+    steps, random actions); the remainder is the network (acting, update) and the optimiser."""
+    from jaxrl_gen.algos.core import Trainer, batch_hparams, run_keys
+    from jaxrl_gen.algos.registry import config_for
+
+    steps = 256
+    cfg = config_for("ppo", {"env": env, "num_envs": num_envs, "num_steps": steps, "log_every": updates,
+                             "total_steps": num_envs * steps * updates, "num_eval_envs": 16, "eval_steps": 16,
+                             "torso": torso, "hidden": [256], "num_epochs": 3, "num_minibatches": 8,
+                             "reset_ratio": reset_ratio})
+    tr = Trainer(cfg)
+    hp = batch_hparams(cfg)
+    state = tr.init(run_keys(cfg), hp)
+    c_train, t_train = _timed(tr._chunk, state, hp, jnp.int32(0), repeats=2)
+    c_env, t_env = _timed(env_rollout(env, num_envs, steps * updates, reset_ratio), jax.random.PRNGKey(0), repeats=2)
+    total = num_envs * steps * updates
+    rows = [{"suite": "split", "task": f"{env} PPO ({torso}) full training", "num_envs": num_envs,
+             "steps_per_s": total / t_train, "compile_s": c_train},
+            {"suite": "split", "task": f"{env} env alone ({100 * t_env / t_train:.0f}% of training time)",
+             "num_envs": num_envs, "steps_per_s": total / t_env, "compile_s": c_env}]
+    for r in rows:
+        print(_fmt(r), flush=True)
+    return rows
+
+
 def _fmt(r: dict[str, Any]) -> str:
     lib = r.get("library", "jaxrl_gen")
     return (f"| {r['suite']:<8} | {r['task']:<34} | {lib:<10} | {r['num_envs']:>6} | "
@@ -155,6 +181,10 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--sweep-runs", nargs="+", type=int, default=[1, 8, 32, 128, 512])
     p.add_argument("--sweep-envs", nargs="+", default=["GridNav-5x5"], help="tasks of the sweep suite")
     p.add_argument("--sweep-num-envs", type=int, default=64, help="envs per run in the sweep suite")
+    p.add_argument("--split-env", default="maze")
+    p.add_argument("--split-num-envs", type=int, default=64)
+    p.add_argument("--split-torso", default="impala")
+    p.add_argument("--split-reset-ratio", type=int, default=1)
     p.add_argument("--json", metavar="FILE", help="also write the rows as JSON")
     a = p.parse_args(argv)
     if any(n < 1 for n in a.batch_sizes + a.train_batch_sizes + a.sweep_runs) or a.num_steps < 1:
@@ -174,6 +204,8 @@ def main(argv: list[str] | None = None) -> int:
             extra = {} if env.startswith(("GridNav", "PointMass")) else {"torso": "minigrid", "hidden": [64],
                                                                           "reset_ratio": 16}
             rows += bench_sweep(env, a.sweep_runs, a.sweep_num_envs, a.train_updates, extra)
+    if "split" in a.suites:
+        rows += bench_split(a.split_env, a.split_num_envs, a.train_updates, a.split_torso, a.split_reset_ratio)
     for suite in ("minigrid", "pixel"):
         if suite in a.suites:
             mod = importlib.import_module(f"jaxrl_gen.benchmarks.{suite}")
