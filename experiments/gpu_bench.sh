@@ -4,7 +4,11 @@
 # Usage on the device: bash experiments/gpu_bench.sh SUITE... ; writes $OUT/bench_<suite>.json and logs.
 set -uo pipefail
 python3 -m pip install -q --no-index --no-deps --no-compile --target /tmp/site .whl/*.whl >/dev/null 2>&1
-export PYTHONPATH=/tmp/site:$PWD/src PYTHONUNBUFFERED=1
+# navix imports wandb/rlax/tyro at import time for its training agents only (its envs need none):
+# empty stand-in modules let the peer benchmark import navix on this offline machine
+mkdir -p /tmp/stubs
+for m in wandb rlax tyro; do python3 -c "import $m" 2>/dev/null || { mkdir -p /tmp/stubs/$m; : > /tmp/stubs/$m/__init__.py; : > /tmp/stubs/$m/util.py; }; done
+export PYTHONPATH=/tmp/site:$PWD/src:/tmp/stubs PYTHONUNBUFFERED=1
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader
 for suite in "$@"; do
   echo "=== $suite $(date +%T)"
