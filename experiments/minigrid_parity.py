@@ -205,6 +205,19 @@ def write_report(path: Path, par: dict, gen: dict, args) -> None:
                          f"{g('path_length')} ({r['path_length']['ks_p']:.2f}) | {g('solvable')} | {rm} | {rs} | "
                          f"{zs[kmax]:.1f} ({kmax}){flag} |")
         lines += ["", "Path-length histograms: `minigrid/path_lengths.png`; rendered levels: `minigrid/levels_*.png`.", ""]
+        om = [(t, r) for t, r in gen.items() if t.startswith("ObstructedMaze") and r["boxes"]["ours"][0] > r["boxes"]["farama"][0]]
+        if om:
+            lines += ["### The flagged rows: ObstructedMaze v0's ball-over-box clash", "",
+                      "In Farama's v0 generator the blocking ball of a side room's second locked door is written "
+                      "over whatever lies in front of that door, and that is sometimes the box (with the key) of the "
+                      "first door. Our generator keeps that cell free when it places the first box, so every level "
+                      "keeps all its keys. Everything else about these tasks matches (door counts and colours, "
+                      "balls, path lengths).", "",
+                      "| task | boxes lost per level in Farama | Farama levels unsolvable | ours unsolvable |", "|---|---|---|---|"]
+            for t, r in om:
+                lost = r["boxes"]["ours"][0] - r["boxes"]["farama"][0]
+                lines.append(f"| {t} | {lost:.3f} | {1 - r['solvable']['farama'][0]:.1%} | {1 - r['solvable']['ours'][0]:.1%} |")
+            lines.append("")
     path.write_text("\n".join(lines) + "\n")
 
 
@@ -217,7 +230,12 @@ def main() -> None:
     ap.add_argument("--skip-parity", action="store_true")
     ap.add_argument("--skip-generators", action="store_true")
     ap.add_argument("--quick", action="store_true", help="20 episodes per family, 50 seeds per task")
+    ap.add_argument("--report-only", action="store_true", help="rewrite the Markdown from the saved JSON")
     args = ap.parse_args()
+    if args.report_only:
+        saved = json.loads((args.out / "minigrid_parity.json").read_text())
+        write_report(args.out / "minigrid_parity.md", saved["parity"], saved["generators"], args)
+        return
     if args.quick:
         args.episodes, args.seeds = 20, 50
     figdir = args.out / "minigrid"

@@ -37,6 +37,9 @@ PEERS: dict[str, tuple[str | None, str | None]] = {
 #: levels regenerated per step in the optimistic mode: num_envs / RESET_RATIO (random agents end an
 #: episode every 1/max_steps steps, so this is still several times the number of episodes ending)
 RESET_RATIO = 32
+#: the plain auto-reset regenerates every env's level on every step; MultiRoom-N12-S10 needs ~14k
+#: room tries per level (as in Farama, ~0.15 s there), so that mode is only timed up to this size
+AUTO_MAX_ENVS = {"MultiRoom-N12-S10": 64, "MultiRoom-N10-S10": 256}
 
 
 def _time(fn: Callable, key: jax.Array) -> tuple[float, float]:
@@ -150,6 +153,8 @@ def run(batch_sizes: list[int], num_steps: int, tasks: tuple[str, ...] = TASKS,
     for task in tasks:
         for reset in resets:
             for n in batch_sizes:
+                if reset == "auto" and n > AUTO_MAX_ENVS.get(task, n):
+                    continue
                 add(task, f"jaxrl_gen/{reset}", n, _time(ours_rollout(task, n, num_steps, reset), key))
         if not peers:
             continue
