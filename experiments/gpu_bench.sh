@@ -17,9 +17,9 @@ for suite in "$@"; do
     train) args="--suites train --train-batch-sizes 64 1024 4096 --train-updates 10" ;;
     sweep) args="--suites sweep --sweep-runs 1 8 32 128 512 --sweep-envs GridNav-5x5 --sweep-num-envs 64 --train-updates 5" ;;
     sweepgrid) args="--suites sweep --sweep-runs 1 8 32 128 512 --sweep-envs MultiRoom-N4-S5 --sweep-num-envs 64 --train-updates 5" ;;
-    split) args="--suites split --split-env maze --split-num-envs 1024 --split-torso impala --train-updates 2" ;;
-    pixel) args="--suites pixel --batch-sizes 64 1024 4096 16384 --num-steps 200" ;;
-    minigrid) args="--suites minigrid --batch-sizes 1 64 1024 4096 16384 --num-steps 200" ;;
+    split) args="--suites split --split-env maze --split-num-envs 1024 --split-torso impala --train-updates 1" ;;
+    pixel) args="--suites pixel --batch-sizes 1024 4096 16384 --num-steps 100" ;;
+    minigrid) args="--suites minigrid --batch-sizes 1 1024 4096 16384 --num-steps 100" ;;
     *) echo "unknown suite $suite"; continue ;;
   esac
   python3 -m jaxrl_gen.bench $args --json "$OUT/bench_$suite.json" 2>&1 | grep -v "warp" | tee "$OUT/bench_$suite.log"
