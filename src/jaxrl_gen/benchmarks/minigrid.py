@@ -34,9 +34,11 @@ PEERS: dict[str, tuple[str | None, str | None]] = {
     "KeyCorridorS3R3": ("Navix-KeyCorridorS3R3-v0", "MiniGrid-UnlockPickUp"),
     "ObstructedMaze-2Dlh": (None, "MiniGrid-BlockedUnlockPickUp"),
 }
-#: levels regenerated per step in the optimistic mode: num_envs / RESET_RATIO (random agents end an
-#: episode every 1/max_steps steps, so this is still several times the number of episodes ending)
-RESET_RATIO = 32
+#: levels regenerated per step in the optimistic mode: num_envs / ratio. Random agents end an
+#: episode about every max_steps (140-576) steps, so 32 still makes several times more levels than
+#: episodes end; MultiRoom-N12-S10's generator needs ~14k room tries per level (Farama: ~0.15 s), so
+#: it gets ratio 256 (num_envs / 256 levels per step, about what random play consumes)
+RESET_RATIO = {"MultiRoom-N12-S10": 256, "default": 32}
 #: the plain auto-reset regenerates every env's level on every step; MultiRoom-N12-S10 needs ~14k
 #: room tries per level (as in Farama, ~0.15 s there), so that mode is only timed up to this size
 AUTO_MAX_ENVS = {"MultiRoom-N12-S10": 64, "MultiRoom-N10-S10": 256}
@@ -52,13 +54,17 @@ def _time(fn: Callable, key: jax.Array) -> tuple[float, float]:
     return time.perf_counter() - t0, compile_s
 
 
-def ours_rollout(task: str, num_envs: int, num_steps: int, reset: str = "auto") -> Callable:
+def reset_ratio(task: str) -> int:
+    return RESET_RATIO.get(task, RESET_RATIO["default"])
+
+
+def ours_rollout(task: str, num_envs: int, num_steps: int, reset: str = "auto", ratio: int | None = None) -> Callable:
     env, params = registry.make(task)
     levels = LevelSet(0, 0)
     if reset == "auto":
         venv = VecEnv(AutoReset(env, levels), num_envs)
     else:
-        venv = OptimisticVecEnv(env, num_envs, levels, reset_ratio=RESET_RATIO)
+        venv = OptimisticVecEnv(env, num_envs, levels, reset_ratio=ratio or reset_ratio(task))
 
     def rollout(key):
         k0, k1 = jax.random.split(key)
@@ -140,7 +146,8 @@ def farama_steps_per_s(task: str, seconds: float = 3.0) -> float:
 
 def run(batch_sizes: list[int], num_steps: int, tasks: tuple[str, ...] = TASKS,
         resets: tuple[str, ...] = ("auto", "optimistic"), peers: bool = True) -> list[dict[str, Any]]:
-    """Rows ``{task, library, num_envs, steps_per_s, compile_s, stands_in_for, device}``."""
+    """Rows ``{task, library, num_envs, steps_per_s, compile_s, stands_in_for, device}``; our
+    optimistic rows name their reset ratio in ``library`` (``jaxrl_gen/optimistic-32``)."""
     device = jax.devices()[0].device_kind
     rows: list[dict[str, Any]] = []
 
@@ -155,7 +162,8 @@ def run(batch_sizes: list[int], num_steps: int, tasks: tuple[str, ...] = TASKS,
             for n in batch_sizes:
                 if reset == "auto" and n > AUTO_MAX_ENVS.get(task, n):
                     continue
-                add(task, f"jaxrl_gen/{reset}", n, _time(ours_rollout(task, n, num_steps, reset), key))
+                lib = "jaxrl_gen/auto" if reset == "auto" else f"jaxrl_gen/optimistic-{reset_ratio(task)}"
+                add(task, lib, n, _time(ours_rollout(task, n, num_steps, reset), key))
         if not peers:
             continue
         nav, xmg = PEERS.get(task, (None, None))
