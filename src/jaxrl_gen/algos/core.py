@@ -18,8 +18,7 @@ so runs with different hyperparameters share one compile.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
-from functools import partial
+from dataclasses import dataclass
 from typing import Any
 
 import jax
@@ -29,10 +28,10 @@ from flax import struct
 
 from jaxrl_gen.algos.advantages import gae, vtrace
 from jaxrl_gen.algos.plugins import OBS_TRANSFORMS, IntrinsicReward, LossContext, LossTerm, Transition
-from jaxrl_gen.config import Config, ConfigError, HParams
+from jaxrl_gen.config import Config, HParams
 from jaxrl_gen.envs.registry import get_preset, make
 from jaxrl_gen.envs.spaces import Box
-from jaxrl_gen.envs.wrappers import AutoReset, EpisodeStats, LevelSet, OptimisticVecEnv, VecEnv
+from jaxrl_gen.envs.wrappers import AutoReset, EpisodeStats, OptimisticVecEnv, VecEnv
 from jaxrl_gen.networks import ActorCritic, NetConfig
 
 sg = jax.lax.stop_gradient

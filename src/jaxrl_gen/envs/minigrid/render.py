@@ -32,7 +32,7 @@ def _circle(xs, ys, cx, cy, r):
 
 
 def _line(xs, ys, x0, y0, x1, y1, r):
-    p0, d = np.array([x0, y0]), np.array([x1 - x0, y1 - y0])
+    d = np.array([x1 - x0, y1 - y0])
     length = np.linalg.norm(d)
     d = d / length
     a = np.clip((xs - x0) * d[0] + (ys - y0) * d[1], 0, length)
