@@ -7,6 +7,7 @@ import jax.numpy as jnp
 from flax import struct
 
 from jaxrl_gen.envs.core import EnvParams, EnvState, Environment
+from jaxrl_gen.envs.procgen import themes as th
 from jaxrl_gen.envs.procgen.themes import Theme, sample_theme
 from jaxrl_gen.envs.spaces import Box, Discrete
 
@@ -55,6 +56,13 @@ def grid_move(action: jax.Array) -> tuple[jax.Array, jax.Array]:
     vx = move // 3 - 1
     vy = jnp.where(vx != 0, 0, move % 3 - 1)
     return (-vy).astype(jnp.int32), vx.astype(jnp.int32)
+
+
+def maze_tiles(free: jax.Array, goal: jax.Array, pos: jax.Array, facing: jax.Array) -> jax.Array:
+    """Tile ids of a maze world: walls, floor, the goal and the agent (facing left/right) on top."""
+    t = jnp.where(free, th.FLOOR, th.WALL).astype(jnp.int8)
+    t = t.at[goal[0], goal[1]].set(th.GOAL)
+    return t.at[pos[0], pos[1]].set((th.AGENT_L + facing).astype(jnp.int8))
 
 
 def check_mode(distribution_mode: str, valid: tuple[str, ...] = DISTRIBUTION_MODES) -> None:

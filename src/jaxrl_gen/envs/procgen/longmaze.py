@@ -21,7 +21,7 @@ from flax import struct
 
 from jaxrl_gen.envs.procgen import mazegen
 from jaxrl_gen.envs.procgen import themes as th
-from jaxrl_gen.envs.procgen.base import OBS_SIZE, ProcgenGame, ProcgenParams, ProcgenState, check_mode, grid_move
+from jaxrl_gen.envs.procgen.base import OBS_SIZE, ProcgenGame, ProcgenParams, ProcgenState, check_mode, grid_move, maze_tiles
 from jaxrl_gen.envs.procgen.render import TileRenderer
 
 SHAPES = {"easy": (3, 24), "hard": (4, 40)}  # node rows, most node columns
@@ -92,9 +92,7 @@ class LongMaze(ProcgenGame):
         return self.observe(state), state, jnp.where(done, REWARD, 0.0), done, {}
 
     def tiles(self, state: LongMazeState) -> jax.Array:
-        t = jnp.where(state.free, th.FLOOR, th.WALL).astype(jnp.int8)
-        t = t.at[state.goal[0], state.goal[1]].set(th.GOAL)
-        return t.at[state.pos[0], state.pos[1]].set((th.AGENT_L + state.facing).astype(jnp.int8))
+        return maze_tiles(state.free, state.goal, state.pos, state.facing)
 
     def render(self, state: LongMazeState, theme: th.Theme | None = None, size: int = OBS_SIZE) -> jax.Array:
         theme = state.theme if theme is None else theme

@@ -20,7 +20,7 @@ from flax import struct
 
 from jaxrl_gen.envs.procgen import mazegen
 from jaxrl_gen.envs.procgen import themes as th
-from jaxrl_gen.envs.procgen.base import OBS_SIZE, ProcgenGame, ProcgenParams, ProcgenState, check_mode, grid_move
+from jaxrl_gen.envs.procgen.base import OBS_SIZE, ProcgenGame, ProcgenParams, ProcgenState, check_mode, grid_move, maze_tiles
 from jaxrl_gen.envs.procgen.render import TileRenderer
 
 WORLD_DIM = {"easy": 15, "hard": 25, "memory": 31}
@@ -82,9 +82,7 @@ class Maze(ProcgenGame):
 
     def tiles(self, state: MazeState) -> jax.Array:
         """Tile ids of the world: walls, floor, cheese and the agent on top."""
-        t = jnp.where(state.free, th.FLOOR, th.WALL).astype(jnp.int8)
-        t = t.at[state.goal[0], state.goal[1]].set(th.GOAL)
-        return t.at[state.pos[0], state.pos[1]].set((th.AGENT_L + state.facing).astype(jnp.int8))
+        return maze_tiles(state.free, state.goal, state.pos, state.facing)
 
     def render(self, state: MazeState, theme: th.Theme | None = None, size: int = OBS_SIZE) -> jax.Array:
         theme = state.theme if theme is None else theme
