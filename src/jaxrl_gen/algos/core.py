@@ -356,10 +356,13 @@ class Trainer:
         term_opts = {t.name: t.optimizer(hp) for t in self.algo.loss_terms}
         grad_fn = jax.grad(self._loss, argnums=(0, 2), has_aux=True)
 
+        # GAE targets depend only on the rollout: once per phase; V-trace uses the current policy
+        fixed = self._targets(state.params, traj, hp) if self.cfg.advantage == "gae" else None
+
         def epoch(carry, k):
             params, opt_state, terms = carry
             k_perm, k_mb = jax.random.split(k)
-            adv, ret = self._targets(params, traj, hp)
+            adv, ret = fixed if fixed is not None else self._targets(params, traj, hp)
             if self.cfg.norm_adv:
                 adv = (adv - adv.mean()) / (adv.std() + 1e-5)
             batch = {k2: traj[k2] for k2 in ("obs", "action", "logp", "value", "reset", "done", "carry0")}
