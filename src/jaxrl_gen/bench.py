@@ -194,18 +194,29 @@ def main(argv: list[str] | None = None) -> int:
     print("| suite    | task                               | library    | envs   |    env-steps/s | compile s |")
     print("|----------|------------------------------------|------------|--------|----------------|-----------|")
     rows: list[dict[str, Any]] = []
+
+    def save() -> None:
+        """Rewrite the JSON after every suite and row, so a run cut short keeps what it measured."""
+        if a.json:
+            with open(a.json, "w") as f:
+                json.dump({"device": device_name(), "versions": versions(), "rows": rows}, f, indent=2)
+
     if "env" in a.suites:
         rows += bench_env(a.envs, a.batch_sizes, a.num_steps)
+        save()
     if "train" in a.suites:
         rows += bench_train("GridNav-5x5", a.train_batch_sizes, a.num_seeds, a.train_updates)
+        save()
     if "sweep" in a.suites:
         for env in a.sweep_envs:
             # gridworld levels are costly to generate: optimistic reset, as a training run would use
             extra = {} if env.startswith(("GridNav", "PointMass")) else {"torso": "minigrid", "hidden": [64],
                                                                           "reset_ratio": 16}
             rows += bench_sweep(env, a.sweep_runs, a.sweep_num_envs, a.train_updates, extra)
+            save()
     if "split" in a.suites:
         rows += bench_split(a.split_env, a.split_num_envs, a.train_updates, a.split_torso, a.split_reset_ratio)
+        save()
     for suite in ("minigrid", "pixel"):
         if suite in a.suites:
             mod = importlib.import_module(f"jaxrl_gen.benchmarks.{suite}")
@@ -213,9 +224,8 @@ def main(argv: list[str] | None = None) -> int:
                 r = {"suite": suite, **r}
                 rows.append(r)
                 print(_fmt(r), flush=True)
-    if a.json:
-        with open(a.json, "w") as f:
-            json.dump({"device": device_name(), "versions": versions(), "rows": rows}, f, indent=2)
+                save()
+    save()
     return 0
 
 

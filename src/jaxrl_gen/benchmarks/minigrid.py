@@ -3,8 +3,9 @@
 Ours: the preset's env under ``VecEnv(AutoReset(...))`` ("auto": every env regenerates a level on
 every step and keeps it where its episode ended, so generation is paid in full) and under
 ``OptimisticVecEnv`` ("optimistic": ``ceil(num_envs / reset_ratio)`` fresh levels per step handed
-to the envs that finished). One jitted ``lax.scan`` of ``num_steps`` steps; observations are summed
-so that nothing is optimised away; compile time is measured apart.
+to the envs that finished). One jitted ``lax.scan`` of ``num_steps`` steps from an already reset batch
+(the first reset of every env is a one-off and runs untimed, for every library); observations
+are summed so that nothing is optimised away; compile time is measured apart.
 
 Peers, timed the same way (their own auto-reset): navix (its KeyCorridor; 7x7 first-person symbolic
 observation), xminigrid (nearest task: ``UnlockPickUp`` for KeyCorridor, ``BlockedUnlockPickUp``
@@ -18,7 +19,7 @@ from __future__ import annotations
 
 import argparse
 import time
-from typing import Any, Callable
+from typing import Any, Callable, Iterator
 
 import jax
 import jax.numpy as jnp
@@ -44,13 +45,17 @@ RESET_RATIO = {"MultiRoom-N12-S10": 256, "default": 32}
 AUTO_MAX_ENVS = {"MultiRoom-N12-S10": 64, "MultiRoom-N10-S10": 256}
 
 
-def _time(fn: Callable, key: jax.Array) -> tuple[float, float]:
+def _time(fns: tuple[Callable, Callable], key: jax.Array) -> tuple[float, float]:
+    """(seconds of the timed steps, compile seconds) of a ``(reset, steps)`` pair; the initial reset
+    of every env runs apart, untimed (it is a one-off, and costly where levels are costly)."""
+    reset, steps = fns
+    state = jax.block_until_ready(jax.jit(reset)(key))
     t0 = time.perf_counter()
-    compiled = fn.lower(key).compile()
+    compiled = jax.jit(steps).lower(state, key).compile()
     compile_s = time.perf_counter() - t0
-    jax.block_until_ready(compiled(key))
+    jax.block_until_ready(compiled(state, key))
     t0 = time.perf_counter()
-    jax.block_until_ready(compiled(jax.random.PRNGKey(1)))
+    jax.block_until_ready(compiled(state, jax.random.PRNGKey(1)))
     return time.perf_counter() - t0, compile_s
 
 
@@ -58,7 +63,9 @@ def reset_ratio(task: str) -> int:
     return RESET_RATIO.get(task, RESET_RATIO["default"])
 
 
-def ours_rollout(task: str, num_envs: int, num_steps: int, reset: str = "auto", ratio: int | None = None) -> Callable:
+def ours_rollout(task: str, num_envs: int, num_steps: int, reset: str = "auto",
+                 ratio: int | None = None) -> tuple[Callable, Callable]:
+    """``(reset(key) -> state, steps(state, key) -> checksum)`` for our preset ``task``."""
     env, params = registry.make(task)
     levels = LevelSet(0, 0)
     if reset == "auto":
@@ -66,10 +73,7 @@ def ours_rollout(task: str, num_envs: int, num_steps: int, reset: str = "auto", 
     else:
         venv = OptimisticVecEnv(env, num_envs, levels, reset_ratio=ratio or reset_ratio(task))
 
-    def rollout(key):
-        k0, k1 = jax.random.split(key)
-        _, state = venv.reset(k0, params)
-
+    def steps(state, key):
         def body(carry, _):
             state, key, acc = carry
             key, ka, ks = jax.random.split(key, 3)
@@ -77,21 +81,18 @@ def ours_rollout(task: str, num_envs: int, num_steps: int, reset: str = "auto", 
             obs, state, r, term, trunc, _ = venv.step(ks, state, a, params)
             return (state, key, acc + jnp.sum(obs, dtype=jnp.uint32) + jnp.sum(term | trunc, dtype=jnp.uint32)), None
 
-        return jax.lax.scan(body, (state, k1, jnp.uint32(0)), None, num_steps)[0][2]
+        return jax.lax.scan(body, (state, key, jnp.uint32(0)), None, num_steps)[0][2]
 
-    return jax.jit(rollout)
+    return (lambda key: venv.reset(key, params)[1]), steps
 
 
-def navix_rollout(name: str, num_envs: int, num_steps: int, max_steps: int) -> Callable:
+def navix_rollout(name: str, num_envs: int, num_steps: int, max_steps: int) -> tuple[Callable, Callable]:
     import navix as nx
 
     env = nx.make(name, max_steps=max_steps, observation_fn=nx.observations.symbolic_first_person)
     n_actions = len(env.action_set)
 
-    def rollout(key):
-        k0, k1 = jax.random.split(key)
-        ts = jax.vmap(env.reset)(jax.random.split(k0, num_envs))
-
+    def steps(ts, key):
         def body(carry, _):
             ts, key, acc = carry
             key, ka = jax.random.split(key)
@@ -99,12 +100,12 @@ def navix_rollout(name: str, num_envs: int, num_steps: int, max_steps: int) -> C
             ts = jax.vmap(env.step)(ts, a)
             return (ts, key, acc + jnp.sum(ts.observation).astype(jnp.uint32)), None
 
-        return jax.lax.scan(body, (ts, k1, jnp.uint32(0)), None, num_steps)[0][2]
+        return jax.lax.scan(body, (ts, key, jnp.uint32(0)), None, num_steps)[0][2]
 
-    return jax.jit(rollout)
+    return (lambda key: jax.vmap(env.reset)(jax.random.split(key, num_envs))), steps
 
 
-def xminigrid_rollout(name: str, num_envs: int, num_steps: int) -> Callable:
+def xminigrid_rollout(name: str, num_envs: int, num_steps: int) -> tuple[Callable, Callable]:
     import xminigrid
     from xminigrid.wrappers import GymAutoResetWrapper
 
@@ -112,10 +113,7 @@ def xminigrid_rollout(name: str, num_envs: int, num_steps: int) -> Callable:
     env = GymAutoResetWrapper(env)
     n_actions = env.num_actions(params)
 
-    def rollout(key):
-        k0, k1 = jax.random.split(key)
-        ts = jax.vmap(env.reset, in_axes=(None, 0))(params, jax.random.split(k0, num_envs))
-
+    def steps(ts, key):
         def body(carry, _):
             ts, key, acc = carry
             key, ka = jax.random.split(key)
@@ -123,9 +121,9 @@ def xminigrid_rollout(name: str, num_envs: int, num_steps: int) -> Callable:
             ts = jax.vmap(env.step, in_axes=(None, 0, 0))(params, ts, a)
             return (ts, key, acc + jnp.sum(ts.observation).astype(jnp.uint32)), None
 
-        return jax.lax.scan(body, (ts, k1, jnp.uint32(0)), None, num_steps)[0][2]
+        return jax.lax.scan(body, (ts, key, jnp.uint32(0)), None, num_steps)[0][2]
 
-    return jax.jit(rollout)
+    return (lambda key: jax.vmap(env.reset, in_axes=(None, 0))(params, jax.random.split(key, num_envs))), steps
 
 
 def farama_steps_per_s(task: str, seconds: float = 3.0) -> float:
@@ -145,16 +143,16 @@ def farama_steps_per_s(task: str, seconds: float = 3.0) -> float:
 
 
 def run(batch_sizes: list[int], num_steps: int, tasks: tuple[str, ...] = TASKS,
-        resets: tuple[str, ...] = ("auto", "optimistic"), peers: bool = True) -> list[dict[str, Any]]:
-    """Rows ``{task, library, num_envs, steps_per_s, compile_s, stands_in_for, device}``; our
-    optimistic rows name their reset ratio in ``library`` (``jaxrl_gen/optimistic-32``)."""
+        resets: tuple[str, ...] = ("auto", "optimistic"), peers: bool = True) -> Iterator[dict[str, Any]]:
+    """Rows ``{task, library, num_envs, steps_per_s, compile_s, stands_in_for, device}``, yielded as
+    each is measured (a benchmark cut short keeps what it finished); our optimistic rows name their
+    reset ratio in ``library`` (``jaxrl_gen/optimistic-32``)."""
     device = jax.devices()[0].device_kind
-    rows: list[dict[str, Any]] = []
 
-    def add(task, library, n, dt_compile, stands_in=""):
+    def row(task, library, n, dt_compile, stands_in=""):
         dt, compile_s = dt_compile
-        rows.append({"task": task, "library": library, "num_envs": n, "steps_per_s": n * num_steps / dt,
-                     "compile_s": compile_s, "stands_in_for": stands_in, "device": device})
+        return {"task": task, "library": library, "num_envs": n, "steps_per_s": n * num_steps / dt,
+                "compile_s": compile_s, "stands_in_for": stands_in, "device": device}
 
     key = jax.random.PRNGKey(0)
     for task in tasks:
@@ -163,29 +161,25 @@ def run(batch_sizes: list[int], num_steps: int, tasks: tuple[str, ...] = TASKS,
                 if reset == "auto" and n > AUTO_MAX_ENVS.get(task, n):
                     continue
                 lib = "jaxrl_gen/auto" if reset == "auto" else f"jaxrl_gen/optimistic-{reset_ratio(task)}"
-                add(task, lib, n, _time(ours_rollout(task, n, num_steps, reset), key))
+                yield row(task, lib, n, _time(ours_rollout(task, n, num_steps, reset), key))
         if not peers:
             continue
         nav, xmg = PEERS.get(task, (None, None))
         _, params = registry.make(task)
-        if nav is not None:
+        for lib, name, make in (("navix", nav, lambda n: navix_rollout(nav, n, num_steps, int(params.max_steps))),
+                                ("xminigrid", xmg, lambda n: xminigrid_rollout(xmg, n, num_steps))):
+            if name is None:
+                continue
             try:
                 for n in batch_sizes:
-                    add(nav, "navix", n, _time(navix_rollout(nav, n, num_steps, int(params.max_steps)), key), task)
-            except ImportError:
-                pass
-        if xmg is not None:
-            try:
-                for n in batch_sizes:
-                    add(xmg, "xminigrid", n, _time(xminigrid_rollout(xmg, n, num_steps), key), task)
+                    yield row(name, lib, n, _time(make(n), key), task)
             except ImportError:
                 pass
         try:
-            rows.append({"task": task, "library": "farama", "num_envs": 1, "steps_per_s": farama_steps_per_s(task),
-                         "compile_s": 0.0, "stands_in_for": "", "device": "python"})
+            yield {"task": task, "library": "farama", "num_envs": 1, "steps_per_s": farama_steps_per_s(task),
+                   "compile_s": 0.0, "stands_in_for": "", "device": "python"}
         except ImportError:
             pass
-    return rows
 
 
 def table(rows: list[dict[str, Any]]) -> str:
@@ -204,9 +198,9 @@ def main() -> None:
     ap.add_argument("--resets", nargs="+", default=["auto", "optimistic"], choices=["auto", "optimistic"])
     ap.add_argument("--no-peers", action="store_true")
     args = ap.parse_args()
-    rows = run(args.batch_sizes, args.num_steps, tuple(args.tasks), tuple(args.resets), not args.no_peers)
     print(f"device: {jax.devices()[0].device_kind}; {args.num_steps} steps per env, random actions")
-    print(table(rows))
+    for r in run(args.batch_sizes, args.num_steps, tuple(args.tasks), tuple(args.resets), not args.no_peers):
+        print(table([r]).splitlines()[-1], flush=True)
 
 
 if __name__ == "__main__":

@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import argparse
 import time
-from typing import Any
+from typing import Any, Iterator
 
 import jax
 import jax.numpy as jnp
@@ -57,8 +57,9 @@ def make_rollout(task: str, num_envs: int, num_steps: int, reset: str = "auto"):
 
 
 def run(batch_sizes: list[int], num_steps: int, tasks: tuple[str, ...] | None = None,
-        resets: tuple[str, ...] | None = None) -> list[dict[str, Any]]:
-    """Rows ``{task, num_envs, steps_per_s, compile_s, reset, device}``, compile time apart.
+        resets: tuple[str, ...] | None = None) -> Iterator[dict[str, Any]]:
+    """Rows ``{task, num_envs, steps_per_s, compile_s, reset, device}``, compile time apart, yielded
+    as each is measured (a benchmark cut short keeps the rows it finished).
 
     ``tasks`` x ``resets`` (preset names x ``auto``/``optimistic``) default to :data:`DEFAULT`.
     Optimistic rows (``OptimisticVecEnv``, 1/16 of the envs' levels generated per step) are named
@@ -68,7 +69,6 @@ def run(batch_sizes: list[int], num_steps: int, tasks: tuple[str, ...] | None = 
         variants = list(DEFAULT)
     else:
         variants = [(t, r) for t in (tasks or TASKS) for r in (resets or ("auto",))]
-    rows = []
     for task, reset in variants:
         for n in batch_sizes:
             fn = make_rollout(task, n, num_steps, reset)
@@ -80,15 +80,14 @@ def run(batch_sizes: list[int], num_steps: int, tasks: tuple[str, ...] | None = 
             t0 = time.perf_counter()
             compiled(jax.random.PRNGKey(1)).block_until_ready()
             dt = time.perf_counter() - t0
-            rows.append({
+            yield {
                 "task": task if reset == "auto" else f"{task}/{reset}",
                 "num_envs": n,
                 "steps_per_s": n * num_steps / dt,
                 "compile_s": compile_s,
                 "reset": reset,
                 "device": jax.devices()[0].device_kind,
-            })
-    return rows
+            }
 
 
 def table(rows: list[dict[str, Any]]) -> str:
@@ -110,7 +109,7 @@ def main(argv: list[str] | None = None) -> None:
         registry.get_preset(t)  # unknown names fail before any compile
     tasks = tuple(args.tasks) if args.tasks else None
     resets = tuple(args.resets) if args.resets else None
-    print(table(run(args.batch_sizes, args.num_steps, tasks, resets)))
+    print(table(list(run(args.batch_sizes, args.num_steps, tasks, resets))))
 
 
 if __name__ == "__main__":

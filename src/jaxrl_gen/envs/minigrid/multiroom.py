@@ -137,7 +137,7 @@ class MultiRoom(E.MiniGridEnv):
         super().__init__(size, size, 20 * num_rooms if max_steps is None else max_steps)
         self.num_rooms, self.max_room_size, self.noisy_tv = num_rooms, max_room_size, noisy_tv
         # parallel chain attempts per level: the big layouts need ~1e3-1e4 tries (as in MiniGrid)
-        self.lanes = lanes if lanes is not None else (64 if num_rooms >= 10 and max_room_size >= 8 else 8)
+        self.lanes = lanes if lanes is not None else (256 if num_rooms >= 10 and max_room_size >= 8 else 8)
         self.name = f"MultiRoom{'NoisyTV' if noisy_tv else ''}-N{num_rooms}-S{max_room_size}"
 
     def rooms(self, level: jax.Array) -> dict[str, jax.Array]:
