@@ -56,6 +56,7 @@ class Config:
     activation: str = _f("tanh", "MLP activation", choices=("tanh", "relu", "elu"))
     cell: str = _f("none", "recurrent core; its carry resets at episode starts", choices=("none", "lstm", "gru"))
     rnn_size: int = _f(128, "recurrent core width")
+    rnn_layers: int = _f(1, "stacked recurrent layers")
     separate_value: bool = _f(False, "separate policy and value networks with their own optimisers")
     value_epochs: int = _f(1, "value-phase epochs (separate_value only)")
     value_every: int = _f(1, "run the value phase every N updates (separate_value only)")

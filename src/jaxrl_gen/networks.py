@@ -1,5 +1,5 @@
 """Actor-critic networks: torsos (MLP, MiniGrid conv, IMPALA ResNet), categorical and
-diagonal-Gaussian heads (distrax), optional recurrent core, shared or separate policy/value nets.
+diagonal-Gaussian heads (distrax), optional (stacked) recurrent core, shared or separate policy/value nets.
 
 Every network exposes one signature, used by rollouts and losses alike::
 
@@ -56,7 +56,8 @@ class MLPTorso(nn.Module):
 
 
 class MiniGridTorso(nn.Module):
-    """RIDE's MiniGrid conv stack: 3 x [conv 3x3 stride 2, ELU], then dense layers."""
+    """RIDE's MiniGrid conv stack: 3 x [conv 3x3 stride 2 padding 1, ELU] (7x7 -> 4 -> 2 -> 1), then
+    ReLU dense layers (always ReLU: the ``activation`` option is the MLP torso's)."""
 
     channels: Sequence[int] = (32, 32, 32)
     hidden: Sequence[int] = (256,)
@@ -114,21 +115,38 @@ def make_torso(name: str, hidden: Sequence[int], activation: str, obs_scale: flo
 
 
 class Recurrent(nn.Module):
-    """One LSTM/GRU cell whose carry is zeroed where ``reset`` is true."""
+    """``layers`` stacked LSTM/GRU cells of width ``size`` (layer i feeds its output to layer
+    i + 1); every layer's carry is zeroed where ``reset`` is true.
+
+    The carry is one cell's carry for a single layer (as before stacking existed), else a tuple
+    with one cell carry per layer; see :func:`zero_carry`.
+    """
 
     cell: str
     size: int
+    layers: int = 1
 
     @nn.compact
     def __call__(self, carry, x, reset):
         carry = jax.tree_util.tree_map(lambda c: jnp.where(reset[:, None], 0.0, c), carry)
         cls = nn.OptimizedLSTMCell if self.cell == "lstm" else nn.GRUCell
-        return cls(self.size)(carry, x)
+        if self.layers == 1:
+            return cls(self.size)(carry, x)
+        if not isinstance(carry, tuple) or len(carry) != self.layers:
+            raise ValueError(f"a {self.layers}-layer recurrent core needs a tuple of {self.layers} layer carries")
+        new = []
+        for c in carry:
+            c, x = cls(self.size)(c, x)
+            new.append(c)
+        return tuple(new), x
 
 
-def zero_carry(cell: str, batch: int, size: int) -> Any:
+def zero_carry(cell: str, batch: int, size: int, layers: int = 1) -> Any:
+    """Zero carry: ``()`` without a cell, one cell's carry for one layer, else a tuple per layer."""
     if cell == "none":
         return ()
+    if layers > 1:
+        return tuple(zero_carry(cell, batch, size) for _ in range(layers))
     if cell == "lstm":
         return (jnp.zeros((batch, size)), jnp.zeros((batch, size)))
     return jnp.zeros((batch, size))
@@ -157,12 +175,13 @@ class Body(nn.Module):
     continuous: bool
     policy: bool = True
     value: bool = True
+    rnn_layers: int = 1
 
     @nn.compact
     def __call__(self, carry, obs, reset):
         h = self.torso(obs)
         if self.cell != "none":
-            carry, h = Recurrent(self.cell, self.rnn_size)(carry, h, reset)
+            carry, h = Recurrent(self.cell, self.rnn_size, self.rnn_layers)(carry, h, reset)
         pi = PolicyHead(self.num_outputs, self.continuous)(h) if self.policy else None
         v = nn.Dense(1, kernel_init=_ortho(1.0))(h)[:, 0] if self.value else None
         return carry, pi, v, h
@@ -177,6 +196,7 @@ class NetConfig:
     rnn_size: int = 128
     separate: bool = False
     obs_scale: float | None = None
+    rnn_layers: int = 1  # stacked recurrent layers (last, so positional construction keeps working)
 
 
 class ActorCritic:
@@ -185,13 +205,15 @@ class ActorCritic:
     def __init__(self, cfg: NetConfig, action_space: Discrete | Box):
         if cfg.cell not in CELLS:
             raise ValueError(f"unknown recurrent cell {cfg.cell!r}; valid: {', '.join(CELLS)}")
+        if cfg.rnn_layers < 1:
+            raise ValueError(f"rnn_layers must be >= 1, got {cfg.rnn_layers}")
         self.cfg = cfg
         self.continuous = isinstance(action_space, Box)
         self.num_outputs = int(np.prod(action_space.shape)) if self.continuous else action_space.n
         self.action_space = action_space
         mk = lambda **kw: Body(
             make_torso(cfg.torso, cfg.hidden, cfg.activation, cfg.obs_scale), cfg.cell, cfg.rnn_size,
-            self.num_outputs, self.continuous, **kw,
+            self.num_outputs, self.continuous, rnn_layers=cfg.rnn_layers, **kw,
         )
         if cfg.separate:
             self.modules = {"policy": mk(value=False), "value": mk(policy=False)}
@@ -207,7 +229,7 @@ class ActorCritic:
         return self.cfg.cell != "none"
 
     def initial_carry(self, batch: int) -> dict[str, Any]:
-        return {g: zero_carry(self.cfg.cell, batch, self.cfg.rnn_size) for g in self.modules}
+        return {g: zero_carry(self.cfg.cell, batch, self.cfg.rnn_size, self.cfg.rnn_layers) for g in self.modules}
 
     def init(self, key: jax.Array, obs: jax.Array) -> dict[str, Any]:
         """``obs``: a batch of example observations."""

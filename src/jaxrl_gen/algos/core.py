@@ -139,7 +139,8 @@ class Trainer:
         self.action_space = self.env.action_space(self.env_params)
         self.obs_space = self.env.observation_space(self.env_params)
         self.net = ActorCritic(
-            NetConfig(cfg.torso, tuple(cfg.hidden), cfg.activation, cfg.cell, cfg.rnn_size, cfg.separate_value),
+            NetConfig(cfg.torso, tuple(cfg.hidden), cfg.activation, cfg.cell, cfg.rnn_size, cfg.separate_value,
+                      rnn_layers=cfg.rnn_layers),
             self.action_space,
         )
         if cfg.separate_value:

@@ -76,8 +76,8 @@ def validate(cfg: Config) -> None:
 
         raise ConfigError(str(unknown("obs_transform", cfg.obs_transform, list(OBS_TRANSFORMS))))
     for name in ("num_seeds", "num_envs", "num_steps", "total_steps", "num_epochs", "num_minibatches",
-                 "num_eval_envs", "log_every", "checkpoint_every", "rnn_size", "reset_ratio", "value_epochs",
-                 "value_every"):
+                 "num_eval_envs", "log_every", "checkpoint_every", "rnn_size", "rnn_layers", "reset_ratio",
+                 "value_epochs", "value_every"):
         if getattr(cfg, name) < 1:
             raise ConfigError(f"option {name!r} must be >= 1, got {getattr(cfg, name)}")
     if cfg.eval_steps < 0:

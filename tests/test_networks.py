@@ -1,0 +1,169 @@
+"""Networks: the stacked recurrent core (``rnn_layers``) and the RIDE MiniGrid policy net."""
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from conftest import tiny
+
+from jaxrl_gen.algos.core import Trainer, batch_hparams, run_keys
+from jaxrl_gen.algos.registry import validate
+from jaxrl_gen.config import ConfigError, build
+from jaxrl_gen.envs.spaces import Discrete
+from jaxrl_gen.networks import ActorCritic, NetConfig, Recurrent, zero_carry
+
+leaves = jax.tree_util.tree_leaves
+shapes = lambda tree: jax.tree_util.tree_map(lambda x: x.shape, tree)
+OBS = jnp.linspace(-1.0, 1.0, 2 * 5).reshape(2, 5)
+
+
+def _net(cell="lstm", layers=None, **kw):
+    extra = {} if layers is None else {"rnn_layers": layers}
+    return ActorCritic(NetConfig(hidden=(16,), cell=cell, rnn_size=8, **extra, **kw), Discrete(3))
+
+
+def _bumped(carry):
+    """A non-zero carry that differs per layer and per leaf."""
+    return jax.tree_util.tree_map(lambda c, i: c + 0.5 * (i + 1),
+                                  carry, jax.tree_util.tree_unflatten(jax.tree_util.tree_structure(carry),
+                                                                      range(len(leaves(carry)))))
+
+
+@pytest.mark.parametrize("cell,per_layer", [("lstm", ((2, 8), (2, 8))), ("gru", (2, 8))])
+def test_stacked_carry_is_a_tuple_per_layer_and_keeps_its_structure(cell, per_layer):
+    net = _net(cell, 3, separate=True)
+    carry = net.initial_carry(2)
+    assert set(carry) == {"policy", "value"}
+    assert shapes(carry["policy"]) == (per_layer,) * 3
+    assert shapes(zero_carry(cell, 2, 8, 3)) == (per_layer,) * 3
+    params = net.init(jax.random.PRNGKey(0), OBS)
+    new, out = net.apply(params, carry, OBS, jnp.zeros(2, bool))
+    # same pytree, shapes and dtypes in and out: what lax.scan over the rollout needs
+    assert jax.tree_util.tree_structure(new) == jax.tree_util.tree_structure(carry)
+    assert shapes(new) == shapes(carry)
+    assert out.features.shape == (2, 8) and out.value.shape == (2,)
+
+
+def test_reset_zeroes_every_layers_carry():
+    net = _net("lstm", 2)
+    params = net.init(jax.random.PRNGKey(0), OBS)
+    zero = net.initial_carry(2)
+    bumped = _bumped(zero)
+    new_r, out_r = net.apply(params, bumped, OBS, jnp.array([True, False]))
+    new_z, out_z = net.apply(params, zero, OBS, jnp.zeros(2, bool))
+    for a, b in zip(leaves(new_r), leaves(new_z)):  # every layer, c and h
+        np.testing.assert_allclose(a[0], b[0], rtol=1e-6, atol=1e-7)
+        assert not np.allclose(a[1], b[1])
+    np.testing.assert_allclose(out_r.value[0], out_z.value[0], rtol=1e-6, atol=1e-7)
+    # each layer's carry matters on its own: bump only the second layer
+    only_top = (zero["agent"][0], bumped["agent"][1])
+    _, out_top = net.apply(params, {"agent": only_top}, OBS, jnp.zeros(2, bool))
+    assert not np.allclose(out_top.value, out_z.value)
+    _, out_top_r = net.apply(params, {"agent": only_top}, OBS, jnp.ones(2, bool))
+    np.testing.assert_allclose(out_top_r.value, out_z.value, rtol=1e-6, atol=1e-7)
+
+
+def test_one_layer_keeps_the_existing_params_and_carry():
+    default, one, two = _net("lstm"), _net("lstm", 1), _net("lstm", 2)
+    p_default, p_one, p_two = (n.init(jax.random.PRNGKey(0), OBS) for n in (default, one, two))
+    assert jax.tree_util.tree_structure(p_one) == jax.tree_util.tree_structure(p_default)
+    assert shapes(p_one) == shapes(p_default)
+    # the layout from before stacking existed: one OptimizedLSTMCell under Recurrent_0
+    cell = p_one["agent"]["params"]["Recurrent_0"]
+    assert set(cell) == {"OptimizedLSTMCell_0"}
+    assert shapes(cell["OptimizedLSTMCell_0"]) == {
+        **{g: {"kernel": (16, 8)} for g in ("ii", "if", "ig", "io")},
+        **{g: {"kernel": (8, 8), "bias": (8,)} for g in ("hi", "hf", "hg", "ho")},
+    }
+    assert shapes(one.initial_carry(2)) == {"agent": ((2, 8), (2, 8))}
+    gru = _net("gru", 1)
+    assert set(gru.init(jax.random.PRNGKey(0), OBS)["agent"]["params"]["Recurrent_0"]) == {"GRUCell_0"}
+    assert shapes(gru.initial_carry(2)) == {"agent": (2, 8)}
+    # two layers: a second cell fed by the first (input width rnn_size), everything else unchanged
+    rec2 = p_two["agent"]["params"]["Recurrent_0"]
+    assert set(rec2) == {"OptimizedLSTMCell_0", "OptimizedLSTMCell_1"}
+    assert shapes(rec2["OptimizedLSTMCell_0"]) == shapes(cell["OptimizedLSTMCell_0"])
+    assert shapes(rec2["OptimizedLSTMCell_1"]["ii"]) == {"kernel": (8, 8)}
+    rest = lambda p: {k: v for k, v in p["agent"]["params"].items() if k != "Recurrent_0"}
+    assert shapes(rest(p_two)) == shapes(rest(p_one))
+
+
+def test_two_layers_differ_from_one_and_compose_two_cells():
+    one, two = _net("lstm", 1), _net("lstm", 2)
+    p1, p2 = one.init(jax.random.PRNGKey(0), OBS), two.init(jax.random.PRNGKey(0), OBS)
+    reset = jnp.zeros(2, bool)
+    _, o1 = one.apply(p1, _bumped(one.initial_carry(2)), OBS, reset)
+    _, o2 = two.apply(p2, _bumped(two.initial_carry(2)), OBS, reset)
+    assert not np.allclose(o1.value, o2.value) and not np.allclose(o1.features, o2.features)
+    # the stacked core equals two cells applied by hand, layer 0's output feeding layer 1
+    x = jax.random.normal(jax.random.PRNGKey(1), (2, 16))
+    carry = _bumped(zero_carry("lstm", 2, 8, 2))
+    rec = Recurrent("lstm", 8, 2)
+    rp = rec.init(jax.random.PRNGKey(2), carry, x, reset)
+    got_carry, got = rec.apply(rp, carry, x, reset)
+    cell = nn.OptimizedLSTMCell(8)
+    k0, h = cell.apply({"params": rp["params"]["OptimizedLSTMCell_0"]}, carry[0], x)
+    k1, h = cell.apply({"params": rp["params"]["OptimizedLSTMCell_1"]}, carry[1], h)
+    np.testing.assert_allclose(got, h, rtol=1e-5, atol=1e-6)
+    for a, b in zip(leaves(got_carry), leaves((k0, k1))):
+        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
+
+
+def test_ride_minigrid_policy_net_shapes():
+    """RIDE's MiniGrid net: 3 x [conv 3x3 s2 p1, ELU] (7 -> 4 -> 2 -> 1, 32 channels) on raw ints,
+    2 x Dense(1024) ReLU, 2-layer LSTM(1024), policy Dense(7), value Dense(1). Shapes only."""
+    net = ActorCritic(NetConfig(torso="minigrid", hidden=(1024, 1024), activation="relu", cell="lstm",
+                                rnn_size=1024, rnn_layers=2), Discrete(7))
+    obs = jax.ShapeDtypeStruct((2, 7, 7, 3), jnp.uint8)
+    p = shapes(jax.eval_shape(net.init, jax.random.PRNGKey(0), obs))["agent"]["params"]
+    torso = p["torso"]
+    assert [torso[f"Conv_{i}"]["kernel"] for i in range(3)] == [(3, 3, 3, 32), (3, 3, 32, 32), (3, 3, 32, 32)]
+    assert torso["Dense_0"]["kernel"] == (32, 1024)  # 1 x 1 x 32 after the convs
+    assert torso["Dense_1"]["kernel"] == (1024, 1024)
+    rec = p["Recurrent_0"]
+    assert set(rec) == {"OptimizedLSTMCell_0", "OptimizedLSTMCell_1"}
+    assert rec["OptimizedLSTMCell_1"]["ii"]["kernel"] == (1024, 1024)
+    assert p["PolicyHead_0"]["Dense_0"]["kernel"] == (1024, 7) and p["Dense_0"]["kernel"] == (1024, 1)
+    out = jax.eval_shape(lambda q, o: net.apply(q, net.initial_carry(2), o, jnp.zeros(2, bool)),
+                         jax.eval_shape(net.init, jax.random.PRNGKey(0), obs), obs)
+    assert out[1].dist_params.shape == (2, 7) and shapes(out[0]) == {"agent": (((2, 1024),) * 2,) * 2}
+
+
+def test_rnn_layers_config_validation():
+    assert build({"rnn_layers": "2"}).rnn_layers == 2
+    validate(tiny("ppo-lstm", rnn_layers=3))
+    for bad in (0, -1):
+        with pytest.raises(ConfigError, match="rnn_layers.*>= 1"):
+            validate(tiny("ppo-lstm", rnn_layers=bad))
+    with pytest.raises(ConfigError, match="rnn_layers"):
+        build({"rnn_layers": 1.5})
+
+
+def test_ppo_lstm_two_layers_trains_and_replays_sequences():
+    cfg = tiny("ppo-lstm", rnn_layers=2, rnn_size=8, env_options={"max_steps": 3})
+    trainer = Trainer(cfg)
+    hp1 = jax.tree_util.tree_map(lambda x: x[0], batch_hparams(cfg))
+    s = jax.tree_util.tree_map(lambda x: x[0], trainer.init(run_keys(cfg), batch_hparams(cfg)))
+    assert shapes(s.carry) == {"agent": (((4, 8), (4, 8)),) * 2}
+
+    # the loss's sequence forward from the stored carry0 reproduces the acting-time values
+    @jax.jit
+    def replay(s):
+        _, traj = trainer._rollout(s, hp1)
+        return traj, trainer._forward(s.params, traj, traj["obs"])
+
+    traj, out = replay(s)
+    assert shapes(traj["carry0"]) == shapes(s.carry)
+    assert np.asarray(traj["reset"])[1:].any()
+    np.testing.assert_allclose(out.value, traj["value"], rtol=1e-5, atol=1e-6)
+
+    step = jax.jit(trainer.update_step)
+    s1, m1 = step(s, hp1, jnp.int32(0))
+    s2, m2 = step(s1, hp1, jnp.int32(1))
+    for m in (m1, m2):
+        for k in ("loss/policy", "loss/value", "loss/entropy"):
+            assert np.isfinite(m[k]), k
+    assert all(np.isfinite(x).all() for x in leaves((s2.params, s2.carry)))
+    assert any(not np.allclose(a, b) for a, b in zip(leaves(s2.params), leaves(s.params)))
+    assert any(np.abs(x).sum() > 0 for x in leaves(s2.carry["agent"][1]))  # the top layer's carry is live
