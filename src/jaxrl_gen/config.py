@@ -87,6 +87,10 @@ class Config:
     ext_coef: float = _f(1.0, "extrinsic reward coefficient (0 = exploration only)", traced=True)
     int_coef: float = _f(0.0, "intrinsic reward coefficient", traced=True)
     coefs: dict = _f({}, "algorithm-specific traced coefficients, e.g. {aug_coef = 0.1}")
+    # exploration (static; see jaxrl_gen.algos.exploration)
+    bonus: str = _f("none", "exploration bonus (intrinsic reward, scaled by int_coef)",
+                    choices=("none", "ride", "count", "rnd", "icm", "only_episodic_counts", "no_episodic_counts"))
+    count_table_bits: int = _f(22, "log2 buckets of the training-lifetime state-count table (bonus=count)")
     # evaluation and logging (static)
     num_eval_envs: int = _f(64, "environments per evaluation (train levels and held-out levels)")
     eval_steps: int = _f(0, "steps per evaluation (0 = the env's max_steps); first episode per env counts")

@@ -18,6 +18,7 @@ so runs with different hyperparameters share one compile.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 from typing import Any
 
@@ -126,6 +127,11 @@ class Trainer:
         self.cfg = cfg
         self.algo = algorithm if algorithm is not None else build_algorithm(cfg)
         self.env, self.env_params = make(cfg.env, **cfg.env_options)
+        if cfg.bonus != "none":
+            from jaxrl_gen.algos.exploration import build_bonus
+
+            self.algo = dataclasses.replace(
+                self.algo, intrinsic=(*self.algo.intrinsic, *build_bonus(cfg, self.env, self.env_params)))
         preset = get_preset(cfg.env)
         self.train_levels = preset.train_levels(
             None if cfg.num_levels < 0 else cfg.num_levels, None if cfg.start_level < 0 else cfg.start_level
@@ -233,7 +239,7 @@ class Trainer:
             ret_stats = s.ret_stats.update(ret_acc) if cfg.reward_norm else s.ret_stats
             r_train = jnp.clip(reward / jnp.sqrt(ret_stats.var + 1e-8), -10, 10) if cfg.reward_norm else reward
             episodic, feats = dict(s.episodic), {}
-            tr = Transition(s.obs, action, final_obs, done, obs, env_state)
+            tr = Transition(s.obs, action, final_obs, done, obs, env_state, info["final_state"])
             for m in self.algo.intrinsic:
                 episodic[m.name], feats[m.name] = m.on_step(s.intr[m.name], s.episodic[m.name], tr)
             rec = dict(
@@ -410,13 +416,14 @@ class Trainer:
         state = state.replace(key=key)
         reward = hp.ext_coef * traj["reward"]
         metrics: dict[str, jax.Array] = {}
+        int_reward = {}
         for m in self.algo.intrinsic:
-            r_int = m.reward(state.intr[m.name], traj)
+            r_int = int_reward[m.name] = m.reward(state.intr[m.name], traj)
             reward = reward + hp.int_coef * r_int
             metrics[f"{m.name}/reward"] = r_int.mean()
         if self.cfg.reward_clip > 0:
             reward = jnp.clip(reward, -self.cfg.reward_clip, self.cfg.reward_clip)
-        traj = {**traj, "reward": reward}
+        traj = {**traj, "reward": reward, "int_reward": int_reward}
         for phase, k in zip(self.phases, jax.random.split(k_phase, len(self.phases))):
             run = lambda s, k=k, phase=phase: self._run_phase(phase, s, traj, hp, k, update)
             if phase.every > 1:

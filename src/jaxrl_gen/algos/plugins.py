@@ -69,8 +69,8 @@ class Transition:
     """One rollout step seen by an intrinsic module inside the rollout scan (batched over envs).
 
     ``next_obs`` is the observation that followed in the same episode (the final observation if
-    the episode ended); ``first_obs`` is the observation the env continues from (a new episode's
-    first observation where ``done``).
+    the episode ended) and ``next_env_state`` its state; ``first_obs`` and ``env_state`` are what
+    the env continues from (a new episode's first observation and state where ``done``).
     """
 
     obs: jax.Array
@@ -79,6 +79,7 @@ class Transition:
     done: jax.Array
     first_obs: jax.Array
     env_state: Any
+    next_env_state: Any = None
 
 
 class IntrinsicReward:
@@ -87,7 +88,8 @@ class IntrinsicReward:
     1. ``on_step`` inside the rollout scan, carrying per-env ``episodic`` state (e.g. episodic
        counts) and returning per-step features stored in the trajectory under ``name``;
     2. ``reward(state, traj)`` -> ``[T, N]`` bonus, added as ``int_coef * bonus``;
-    3. ``update(state, traj, hp, key)`` -> ``(state, metrics)``: the module's own training step.
+    3. ``update(state, traj, hp, key)`` -> ``(state, metrics)``: the module's own training step;
+       ``traj["int_reward"][name]`` holds the bonus of step 2 (for statistics).
     """
 
     name: str = "intrinsic"

@@ -130,8 +130,9 @@ def _select(pred: jax.Array, a: Any, b: Any) -> Any:
 class AutoReset(Wrapper):
     """Resets a finished episode within the same step onto a level drawn from ``levels``.
 
-    ``reset(key, params)`` also draws from ``levels``. ``info["final_obs"]`` holds the last
-    observation of the finished episode (equal to ``obs`` when the episode goes on).
+    ``reset(key, params)`` also draws from ``levels``. ``info["final_obs"]`` and
+    ``info["final_state"]`` hold the last observation and state of the finished episode (equal to
+    ``obs`` and the new state when the episode goes on); unused, they cost nothing under jit.
     """
 
     def __init__(self, env: Environment, levels: LevelSet = LevelSet()):
@@ -148,6 +149,7 @@ class AutoReset(Wrapper):
         obs_re, state_re = self.env.reset_to_level(self.levels.sample(k_level), params)
         info = dict(info)
         info["final_obs"] = obs
+        info["final_state"] = state_st
         return _select(done, obs_re, obs), _select(done, state_re, state_st), reward, term, trunc, info
 
 
@@ -214,4 +216,5 @@ class OptimisticVecEnv(VecEnv):
         sel = lambda a, b: jax.vmap(_select)(done, a, b)
         info = dict(info)
         info["final_obs"] = obs
+        info["final_state"] = state_st
         return sel(obs_re, obs), sel(state_re, state_st), reward, term, trunc, info

@@ -1,0 +1,275 @@
+"""Exploration bonuses (RIDE, Count, RND, ICM, ablations): counts against a Python-dict reference on
+recorded episodes, each reward against a hand computation, the RL loss never reaching the
+bonus models, every method training without NaN, and the ablations changing only what they name."""
+
+from __future__ import annotations
+
+from collections import defaultdict
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxrl_gen.algos import exploration as X
+from jaxrl_gen.algos.core import Trainer, batch_hparams, run_keys
+from jaxrl_gen.algos.plugins import Transition
+from jaxrl_gen.algos.registry import config_for
+from jaxrl_gen.envs import registry
+from jaxrl_gen.envs.wrappers import AutoReset, LevelSet, VecEnv
+
+
+def _record(task: str, num_envs: int = 4, steps: int = 120, seed: int = 0):
+    """Random play with auto-reset: per step the full-state encoding of the next state (the final
+    one where the episode ended), its hashed key and ``done``."""
+    env, params = registry.make(task)
+    venv = VecEnv(AutoReset(env, LevelSet(0, 0)), num_envs)
+    full = jax.vmap(env.full_obs)
+
+    def body(carry, key):
+        state = carry
+        k_a, k_s = jax.random.split(key)
+        a = jax.random.randint(k_a, (num_envs,), 0, 7)
+        _, state, _, term, trunc, info = venv.step(k_s, state, a, params)
+        enc = full(X.base_state(info["final_state"]))
+        return state, (enc, X.hash_keys(enc), term | trunc)
+
+    @jax.jit
+    def run(key):
+        _, state = venv.reset(key, params)
+        return jax.lax.scan(body, state, jax.random.split(key, steps))[1]
+
+    enc, keys, done = run(jax.random.PRNGKey(seed))
+    return np.asarray(enc), keys, done
+
+
+@pytest.fixture(scope="module")
+def recorded():
+    # MultiRoom-N2-S4 (40-step episodes: many resets) and KeyCorridor (doors, keys, pickups)
+    return [_record("MultiRoom-N2-S4", steps=160), _record("KeyCorridorS3R1", steps=300, seed=1)]
+
+
+def test_state_keys_are_exact_on_recorded_episodes(recorded):
+    for enc, keys, _ in recorded:
+        by_state = {}
+        for b, k in zip(enc.reshape(-1, *enc.shape[2:]), np.asarray(keys).reshape(-1, 2)):
+            by_state.setdefault(b.tobytes(), set()).add(tuple(k))
+        assert all(len(v) == 1 for v in by_state.values())  # equal states, equal keys
+        assert len({next(iter(v)) for v in by_state.values()}) == len(by_state)  # no collisions
+        assert len(by_state) > 30
+
+
+def test_episodic_counts_match_a_dict_reference(recorded):
+    for enc, keys, done in recorded:
+        T, N = done.shape
+        rows = T + 1
+        visit = jax.jit(X.episodic_visit)
+        table = X.episodic_init(N, rows)
+        got_n, got_distinct = [], []
+        for t in range(T):
+            table, n, distinct = visit(table, keys[t], done[t])
+            got_n.append(np.asarray(n))
+            got_distinct.append(np.asarray(distinct))
+        dicts = [defaultdict(int) for _ in range(N)]
+        for t in range(T):
+            for i in range(N):
+                k = enc[t, i].tobytes()
+                dicts[i][k] += 1
+                assert got_n[t][i] == dicts[i][k], (t, i)
+                assert got_distinct[t][i] == len(dicts[i])
+                if done[t, i]:
+                    dicts[i] = defaultdict(int)
+        assert int(np.asarray(done).sum()) >= 4  # episodes did end (and the tables were cleared)
+
+
+def test_lifetime_counts_match_a_bucket_dict_reference(recorded):
+    enc, keys, done = recorded[0]
+    bits = 12  # small on purpose: some states share buckets
+    table = X.global_init(bits)
+    visit = jax.jit(X.global_visit)
+    ref_counts, ref_tags, states_of = defaultdict(int), {}, defaultdict(set)
+    exact, seen, clashes = defaultdict(int), [], 0
+    for t in range(done.shape[0]):
+        table, n, clash = visit(table, keys[t])
+        k = np.asarray(keys[t])
+        buckets = (k[:, 0] >> (32 - bits)).astype(np.int64)
+        before = dict(ref_tags)
+        for i, (b, tag) in enumerate(zip(buckets, k[:, 1])):
+            ref_counts[b] += 1
+            ref_tags[b] = tag
+            exact[enc[t, i].tobytes()] += 1
+            states_of[b].add(enc[t, i].tobytes())
+        for i, (b, tag) in enumerate(zip(buckets, k[:, 1])):
+            assert int(n[i]) == ref_counts[b]
+            assert bool(clash[i]) == (b in before and before[b] != tag)
+            clashes += bool(clash[i])
+            seen.append((b, enc[t, i].tobytes(), int(n[i]), exact[enc[t, i].tobytes()]))
+    # a bucket holding one state counts it exactly; shared buckets are what collision_rate reports
+    assert all(n == e for b, _, n, e in seen if len(states_of[b]) == 1)
+    shared = sum(len(states_of[b]) > 1 for b, *_ in seen)
+    assert (clashes > 0) == (shared > 0)
+
+
+def test_episodic_counts_by_hand():
+    a, b = jnp.array([[1, 2]], jnp.uint32), jnp.array([[3, 4]], jnp.uint32)
+    table = X.episodic_init(1, 4)
+    ns, distinct = [], []
+    for k, d in ((a, False), (b, False), (a, True), (a, False)):
+        table, n, size = X.episodic_visit(table, k, jnp.array([d]))
+        ns.append(int(n[0]))
+        distinct.append(int(size[0]))
+    assert ns == [1, 1, 2, 1]  # the table is cleared after the episode's last step
+    assert distinct == [1, 2, 2, 1]
+
+
+# ------------------------------------------------------------------ rewards by hand
+@pytest.fixture(scope="module")
+def minigrid_batch():
+    """Three MiniGrid transitions (T=3, N=1) from a real level, one of them a no-op ``drop``."""
+    env, params = registry.make("MultiRoom-N2-S4")
+    obs, state = env.reset_to_level(jnp.int32(3), params)
+    actions = [0, 4, 1]  # left, drop (nothing carried: no change), right
+    obs_l, next_l = [], []
+    for a in actions:
+        nxt, state, *_ = env.step(jax.random.PRNGKey(0), state, jnp.int32(a), params)
+        obs_l.append(obs)
+        next_l.append(nxt)
+        obs = nxt
+    traj = {"raw_obs": jnp.stack(obs_l)[:, None], "next_obs": jnp.stack(next_l)[:, None],
+            "action": jnp.array(actions)[:, None], "done": jnp.zeros((3, 1), bool)}
+    return env, params, traj
+
+
+def _module(kind, env, params, obs):
+    m = X.ExplorationBonus(kind, env, params, count_table_bits=8)
+    return m, m.init(jax.random.PRNGKey(7), obs[0], m.num_actions)
+
+
+def test_rewards_by_hand(minigrid_batch):
+    env, params, traj = minigrid_batch
+    counts = jnp.array([[1.0], [1.0], [4.0]])
+    traj = {**traj, "intrinsic": {}}
+    rewards = {}
+    for kind in ("ride", "no_episodic_counts", "only_episodic_counts", "icm", "rnd", "count"):
+        m, st = _module(kind, env, params, traj["raw_obs"])
+        tr = {**traj, "intrinsic": {kind: {"episodic_count": counts, "count": 2 * counts}}}
+        rewards[kind] = np.asarray(m.reward(st, tr))[:, 0]
+        p = st.get("params")
+        emb = lambda q, o: X.StateEmbedding().apply(q, o[:, 0])
+        if kind in ("ride", "no_episodic_counts", "icm"):
+            phi, phi_next = np.asarray(emb(p["embed"], traj["raw_obs"])), np.asarray(emb(p["embed"], traj["next_obs"]))
+            impact = np.linalg.norm(phi_next - phi, axis=-1)
+            if kind == "ride":
+                np.testing.assert_allclose(rewards[kind], impact / np.array([1, 1, 2]), rtol=1e-5)
+            elif kind == "no_episodic_counts":
+                np.testing.assert_allclose(rewards[kind], impact, rtol=1e-5)
+            else:
+                pred = X.ForwardModel(phi.shape[-1], 7).apply(p["forward"], phi, traj["action"][:, 0])
+                np.testing.assert_allclose(rewards[kind], np.linalg.norm(pred - phi_next, axis=-1), rtol=1e-5)
+        if kind == "rnd":
+            err = emb(p["predictor"], traj["next_obs"]) - emb(st["target"], traj["next_obs"])
+            np.testing.assert_allclose(rewards[kind], np.linalg.norm(err, axis=-1), rtol=1e-5)
+    np.testing.assert_allclose(rewards["only_episodic_counts"], [1, 1, 0.5])
+    np.testing.assert_allclose(rewards["count"], 1 / np.sqrt([2, 2, 8]), rtol=1e-6)
+    # the no-op drop leaves the view unchanged: no impact, whatever the embedding
+    assert rewards["ride"][1] == 0.0 and rewards["ride"][0] > 0
+    # the ablations are the two factors of RIDE
+    np.testing.assert_allclose(rewards["ride"], rewards["no_episodic_counts"] * rewards["only_episodic_counts"],
+                               rtol=1e-5)
+
+
+def test_bonus_has_no_gradient_into_its_models(minigrid_batch):
+    env, params, traj = minigrid_batch
+    m, st = _module("ride", env, params, traj["raw_obs"])
+    tr = {**traj, "intrinsic": {"ride": {"episodic_count": jnp.ones((3, 1))}}}
+    g = jax.grad(lambda p: m.reward({**st, "params": p}, tr).sum())(st["params"])
+    assert all(float(jnp.abs(x).max()) == 0.0 for x in jax.tree_util.tree_leaves(g))
+    # while the models' own loss does train the embedding
+    hp = batch_hparams(config_for("ppo"), 1)
+    hp1 = jax.tree_util.tree_map(lambda x: x[0], hp)
+    g = jax.grad(lambda p: m.losses(p, st, tr, hp1)[0])(st["params"])
+    assert float(jnp.abs(jax.tree_util.tree_leaves(g["embed"])[0]).max()) > 0
+
+
+def test_on_step_keys_on_the_final_state_of_finished_episodes(minigrid_batch):
+    env, params, _ = minigrid_batch
+    m = X.ExplorationBonus("ride", env, params)
+    _, s0 = jax.vmap(env.reset_to_level, in_axes=(0, None))(jnp.arange(2), params)
+    _, s1 = jax.vmap(env.reset_to_level, in_axes=(0, None))(jnp.arange(2, 4), params)
+    obs = jnp.zeros((2, 7, 7, 3), jnp.uint8)
+    ep = m.init_episodic(2, obs, s0)
+    tr = Transition(obs, jnp.zeros(2, jnp.int32), obs, jnp.array([True, False]), obs, s1, s0)
+    ep, feats = m.on_step({}, ep, tr)
+    assert feats["episodic_count"].tolist() == [1.0, 1.0]
+    assert ep["visits"]["size"].tolist() == [0, 1]  # the finished episode's table is cleared
+    tr = Transition(obs, jnp.zeros(2, jnp.int32), obs, jnp.array([False, False]), obs, s1, s0)
+    _, feats = m.on_step({}, ep, tr)
+    assert feats["episodic_count"].tolist() == [1.0, 2.0]
+
+
+# ------------------------------------------------------------------ training
+def _tiny(bonus: str, algo: str = "ppo", **kw):
+    opts = {"env": "MultiRoom-N2-S4", "num_envs": 4, "num_steps": 24, "total_steps": 4 * 24 * 2, "log_every": 2,
+            "torso": "minigrid", "hidden": [16], "bonus": bonus, "int_coef": 0.5, "num_eval_envs": 2,
+            "eval_steps": 4, "count_table_bits": 10, "coefs": {"int_lr": 1e-3}, **kw}
+    return config_for(algo, opts)
+
+
+def _chunk(cfg):
+    tr = Trainer(cfg)
+    hp = batch_hparams(cfg)
+    state = tr.init(run_keys(cfg), hp)
+    return tr, hp, state
+
+
+@pytest.mark.parametrize("bonus", ["count", "rnd", "icm", "only_episodic_counts", "no_episodic_counts"])
+def test_each_bonus_trains_without_nan(bonus):
+    tr, hp, state = _chunk(_tiny(bonus))
+    state, metrics, _ = tr.chunk(state, hp, jnp.int32(0))
+    r = np.asarray(metrics[f"{bonus}/reward"])
+    assert np.all(np.isfinite(r)) and np.all(r > 0)
+    for k, v in metrics.items():
+        if k.startswith("loss/") or k.endswith("_loss"):
+            assert np.all(np.isfinite(np.asarray(v))), k
+
+
+@pytest.fixture(scope="module")
+def ride_impala():
+    """RIDE on the thesis's learner (V-trace, PG, RMSProp, reward clip, stacked LSTM), tiny."""
+    cfg = _tiny("ride", "impala", cell="lstm", rnn_size=16, rnn_layers=2, reward_clip=1.0, lr_schedule="linear",
+                num_minibatches=1, num_epochs=1)
+    return _chunk(cfg)
+
+
+def test_ride_on_the_impala_learner_trains_its_models_only_by_their_loss(ride_impala):
+    tr, hp, state = ride_impala
+    s1, metrics, _ = tr.chunk(state, hp, jnp.int32(0))
+    assert np.all(np.isfinite(np.asarray(metrics["ride/forward_loss"])))
+    assert np.all(np.isfinite(np.asarray(metrics["loss/policy"])))
+    changed = lambda a, b: any(bool(jnp.any(x != y)) for x, y in
+                               zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)))
+    assert changed(state.params, s1.params)
+    assert changed(state.intr["ride"]["params"], s1.intr["ride"]["params"])
+    # with the models' own learning rate at 0 the RL update leaves them exactly as they were
+    hp0 = hp.replace(coefs={**hp.coefs, "int_lr": jnp.zeros_like(hp.coefs["int_lr"])})
+    s0, _, _ = tr.chunk(state, hp0, jnp.int32(0))
+    assert changed(state.params, s0.params)
+    assert not changed(state.intr["ride"]["params"], s0.intr["ride"]["params"])
+
+
+def test_ablations_change_exactly_what_they_name():
+    base = config_for("impala", X.METHODS["no_episodic_counts"]).to_dict()
+    ablated = config_for("impala", X.METHODS["no_entropy_no_episodic_counts"]).to_dict()
+    assert {k for k in base if base[k] != ablated[k]} == {"ent_coef"} and ablated["ent_coef"] == 0.0
+    ride = config_for("impala", X.METHODS["ride"]).to_dict()
+    for name in ("only_episodic_counts", "no_episodic_counts", "count", "rnd", "icm", "impala"):
+        other = config_for("impala", X.METHODS[name]).to_dict()
+        assert {k for k in ride if ride[k] != other[k]} == {"bonus"}
+
+
+def test_unknown_bonus_is_rejected_before_compiling():
+    from jaxrl_gen.algos.registry import validate
+    from jaxrl_gen.config import ConfigError
+
+    with pytest.raises(ConfigError, match="ride"):
+        validate(_tiny("curiosity"))
