@@ -2,6 +2,10 @@
 
 * ``env``: environment steps/s with random actions in one jitted ``lax.scan``, auto-reset on;
 * ``train``: full-training env-steps/s (rollout + PPO update + evaluation) for the default task;
+* ``sweep``: many runs (settings x seeds) in one program vs one run;
+* ``split``: PPO training vs its environment alone (where the time goes);
+* ``explore``: a config file's training (e.g. ``experiments/ride/MultiRoom-N12-S10.toml``) with its
+  exploration bonus, without it, and its environment alone, at several env counts;
 * ``minigrid`` / ``pixel``: the gridworld and pixel-game benchmarks of those families (with peers).
 
 Prints the device and package versions first; ``--json FILE`` also writes the rows.
@@ -20,7 +24,7 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-SUITES = ("env", "train", "sweep", "split", "minigrid", "pixel")
+SUITES = ("env", "train", "sweep", "split", "explore", "minigrid", "pixel")
 
 
 def versions() -> dict[str, str]:
@@ -162,6 +166,36 @@ def bench_split(env: str, num_envs: int, updates: int, torso: str, reset_ratio: 
     return rows
 
 
+def bench_explore(path: str, batch_sizes: list[int], updates: int, num_seeds: int) -> list[dict[str, Any]]:
+    """Frames/s of a config file's training chunk (``updates`` updates, ``num_seeds`` runs) with
+    its bonus, with ``bonus = "none"``, and of its environment alone with random actions."""
+    from jaxrl_gen.algos.core import Trainer, batch_hparams, run_keys
+    from jaxrl_gen.algos.registry import config_for
+    from jaxrl_gen.config import load_file
+
+    opts = load_file(path)
+    rows = []
+    for n in batch_sizes:
+        base = {**opts, "num_envs": n, "num_seeds": num_seeds, "log_every": updates,
+                "total_steps": n * opts.get("num_steps", 32) * updates * 2, "num_eval_envs": 8, "eval_steps": 8}
+        for bonus in dict.fromkeys([opts.get("bonus", "none"), "none"]):
+            cfg = config_for(opts.get("algo", "ppo"), {**base, "bonus": bonus})
+            tr = Trainer(cfg)
+            hp = batch_hparams(cfg)
+            state = tr.init(run_keys(cfg), hp)
+            c, t = _timed(tr._chunk, state, hp, jnp.int32(0), repeats=2)
+            frames = cfg.batch_size * updates * num_seeds
+            rows.append({"suite": "explore", "task": f"{cfg.env} {cfg.algo}+{bonus} x{num_seeds}", "num_envs": n,
+                         "steps_per_s": frames / t, "compile_s": c, "seconds_per_update": t / updates})
+            print(_fmt(rows[-1]), flush=True)
+        steps = cfg.num_steps * updates
+        c, t = _timed(env_rollout(cfg.env, n * num_seeds, steps, cfg.reset_ratio), jax.random.PRNGKey(0), repeats=2)
+        rows.append({"suite": "explore", "task": f"{cfg.env} env alone", "num_envs": n * num_seeds,
+                     "steps_per_s": n * num_seeds * steps / t, "compile_s": c})
+        print(_fmt(rows[-1]), flush=True)
+    return rows
+
+
 def _fmt(r: dict[str, Any]) -> str:
     lib = r.get("library", "jaxrl_gen")
     return (f"| {r['suite']:<8} | {r['task']:<34} | {lib:<10} | {r['num_envs']:>6} | "
@@ -185,6 +219,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--split-num-envs", type=int, default=64)
     p.add_argument("--split-torso", default="impala")
     p.add_argument("--split-reset-ratio", type=int, default=1)
+    p.add_argument("--explore-configs", nargs="+", default=["experiments/ride/MultiRoom-N12-S10.toml"])
+    p.add_argument("--explore-num-envs", nargs="+", type=int, default=[32, 256])
     p.add_argument("--json", metavar="FILE", help="also write the rows as JSON")
     a = p.parse_args(argv)
     if any(n < 1 for n in a.batch_sizes + a.train_batch_sizes + a.sweep_runs) or a.num_steps < 1:
@@ -217,6 +253,10 @@ def main(argv: list[str] | None = None) -> int:
     if "split" in a.suites:
         rows += bench_split(a.split_env, a.split_num_envs, a.train_updates, a.split_torso, a.split_reset_ratio)
         save()
+    if "explore" in a.suites:
+        for path in a.explore_configs:
+            rows += bench_explore(path, a.explore_num_envs, a.train_updates, a.num_seeds)
+            save()
     for suite in ("minigrid", "pixel"):
         if suite in a.suites:
             mod = importlib.import_module(f"jaxrl_gen.benchmarks.{suite}")
