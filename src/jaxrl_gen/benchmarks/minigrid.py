@@ -28,7 +28,7 @@ import numpy as np
 from jaxrl_gen.envs import registry
 from jaxrl_gen.envs.wrappers import AutoReset, LevelSet, OptimisticVecEnv, VecEnv
 
-TASKS = ("MultiRoom-N12-S10", "KeyCorridorS3R3", "ObstructedMaze-2Dlh")
+TASKS = ("KeyCorridorS3R3", "ObstructedMaze-2Dlh", "MultiRoom-N12-S10")
 #: task -> (navix id or None, xminigrid id or None): the task itself or its nearest neighbour
 PEERS: dict[str, tuple[str | None, str | None]] = {
     "MultiRoom-N12-S10": ("Navix-FourRooms-v0", "MiniGrid-LockedRoom"),
