@@ -22,6 +22,7 @@ for spec in "$@"; do
     split) args="--suites split --split-env maze --split-num-envs 1024 --split-torso impala --train-updates 1" ;;
     pixel) args="--suites pixel --batch-sizes 64 1024 4096 16384 --num-steps 100" ;;
     minigrid) args="--suites minigrid --batch-sizes 1 64 1024 4096 16384 --num-steps 100" ;;
+    explore) args="--suites explore --explore-configs experiments/ride/MultiRoom-N12-S10.toml --explore-num-envs 32 256 --train-updates 3" ;;
     *) echo "unknown suite $suite"; continue ;;
   esac
   timeout "$limit" python3 -m jaxrl_gen.bench $args --json "$OUT/bench_$suite.json" 2>&1 | grep -v "warp" | tee "$OUT/bench_$suite.log"
