@@ -329,7 +329,7 @@ def _masked_mean(x: jax.Array, mask: jax.Array) -> jax.Array:
 
 
 def _clip(tree: Any, max_norm: jax.Array) -> Any:
-    norm = optax.global_norm(tree)
+    norm = optax.tree.norm(tree)
     scale = jnp.minimum(1.0, max_norm / jnp.maximum(norm, 1e-12))
     return jax.tree_util.tree_map(lambda g: g * scale, tree)
 
