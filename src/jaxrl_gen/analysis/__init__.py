@@ -1,0 +1,1 @@
+"""Analyses of trained runs (read a run directory, write tables and figures)."""

@@ -1,0 +1,657 @@
+"""How a trained exploration agent behaves and what its bonus rewards (thesis ch. 5, Fig. 5.5-5.9,
+Tables 5.1 and 5.2), from a run directory.
+
+Per-level analysis::
+
+    python -m jaxrl_gen.analysis.exploration RUN_DIR [--run 0] [--level 0] [--episodes 100]
+                                             [--seed 0] [--attribute from|to] [--out DIR]
+
+loads the run's config and latest checkpoint, rebuilds its :class:`~jaxrl_gen.algos.core.Trainer`
+and takes run ``--run`` (the index along the runs axis: seed ``cfg.seed + run`` for a plain run).
+It plays ``--episodes`` episodes of the trained *stochastic* policy on the one level ``--level``
+(a level seed, i.e. one "random environment" of the task), all episodes vmapped in one jitted
+``lax.scan`` of the env's ``max_steps`` steps, steps after an episode's end masked out. The
+intrinsic reward of every transition is the run's own bonus computed as in training: the same
+module (``trainer.algo.intrinsic``) with its trained parameters from the checkpoint, fresh
+per-episode tables from ``init_episodic`` updated by ``on_step`` (``count`` starts from the run's
+trained lifetime table, and masked steps are taken back out of it), then ``reward``. Written to
+``--out`` (default ``RUN_DIR/analysis``):
+
+* ``per_action.md`` / ``per_action.json``: the mean intrinsic reward per MiniGrid action (left,
+  right, forward, pickup, drop, toggle, done) over all live steps of all episodes, with step
+  counts, the std over steps and the std of the per-episode means (Table 5.1); the thesis's groups
+  (turns, forward, interactions); and the interactions that changed the world by object (open
+  door, pick up key, drop key, ...; Table 5.2);
+* ``reward_heatmap.png``: the level's first state rendered in dimmed grey with, per cell, the
+  intrinsic reward received there *summed over the episodes and divided by their number* (reward
+  per episode) in three additive colour channels, as Fig. 5.6/5.7: interactions
+  (toggle/pickup/drop) green, forward blue, turns red (``done`` is not drawn), all on one scale
+  (three colour bars). A reward is drawn at the cell the agent acted from (``--attribute from``,
+  default) or the cell it ended in (``to``; differs only for ``forward``). Letters: A start, G
+  goal, D doors, K keys (also inside boxes), B balls, X boxes; the goal/target cell is outlined
+  in yellow. Not written for a run without a bonus;
+* ``visits_heatmap.png``: state-visitation counts per cell, summed over the episodes (every
+  state an episode occupied, its first included), log colour scale (Fig. 5.9);
+* ``summary.json``: episodes, success rate, mean length and return, the mean number of distinct
+  full states (``env.full_obs``: grid, position, direction) visited per episode
+  (``mean_distinct_states``, first state included; ``mean_distinct_states_bonus``: the bonus's
+  own ``<bonus>/distinct_states`` definition, which does not count the first state).
+
+Learning curves of several runs::
+
+    python -m jaxrl_gen.analysis.exploration curves RUN_DIR [RUN_DIR ...] [--out DIR]
+                                             [--metric train/success] [--smooth 1] [--labels A B ...]
+
+reads each run directory's ``metrics.jsonl`` (one method per directory, its seeds as the runs in
+it) and writes ``DIR/curves.png`` (+ ``curves.json``): the metric against environment frames per
+run, mean +- std over the seeds that logged a value there (updates where no episode ended log
+none), one line per directory labelled ``bonus (algo)`` from its config;
+and, where the runs log it, a second panel with the distinct states per episode
+(``<bonus>/distinct_states``, Fig. 5.5). ``--smooth K`` averages each seed over its last ``K``
+logged points first. A directory literally named ``curves`` must be passed as ``./curves``.
+
+:func:`analyse` and :func:`learning_curves` are the same as functions; ``analyse`` returns the
+recorded arrays (``[T, E]`` per step, ``[E]`` per episode) with the tables.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxrl_gen.algos import exploration as X
+from jaxrl_gen.algos.plugins import Transition
+
+ACTIONS = X.ACTION_NAMES
+TURNS, FORWARD, INTERACT = (0, 1), (2,), (3, 4, 5)
+GROUPS = {"turn left/right": TURNS, "forward": FORWARD, "interactions (pickup/drop/toggle)": INTERACT}
+#: heatmap channels (R, G, B): turns red, interactions green, forward blue (Fig. 5.6/5.7)
+CHANNELS = (("turn left/right", TURNS, (1.0, 0.0, 0.0)), ("interact (toggle/pickup/drop)", INTERACT, (0.0, 1.0, 0.0)),
+            ("forward", FORWARD, (0.0, 0.0, 1.0)))
+
+
+# ----------------------------------------------------------------------------- loading
+def _read_json(path: Path) -> dict[str, Any]:
+    if not path.exists():
+        raise FileNotFoundError(f"{path.parent} is not a run directory (no {path.name})")
+    return json.loads(path.read_text())
+
+
+def load_run(run_dir: str | Path, run: int = 0):
+    """``(trainer, state, info)``: the run's Trainer, the latest checkpoint's TrainState of run
+    index ``run`` (leading runs axis removed) and ``info`` (config extras and checkpoint meta)."""
+    from jaxrl_gen.algos.core import Trainer, batch_hparams, run_keys
+    from jaxrl_gen.rundir import RunDir
+
+    path = Path(run_dir)
+    _read_json(path / "config.json")
+    rd = RunDir(path)
+    cfg, extra = rd.read_config()
+    if not rd.has_checkpoint():
+        raise FileNotFoundError(f"{path}: no checkpoint (checkpoint/meta.json)")
+    trainer = Trainer(cfg)
+    runs = extra.get("runs") or [{"run": i, "seed": cfg.seed + i} for i in range(cfg.num_seeds)]
+    n = len(runs)
+    if not 0 <= run < n:
+        raise ValueError(f"--run {run}: the run directory holds runs 0..{n - 1}")
+    # the state's structure and shapes without running (or compiling) init
+    template = jax.eval_shape(trainer.init, run_keys(cfg, n), batch_hparams(cfg, n))
+    state, meta = rd.load_checkpoint(template)
+    state = jax.tree_util.tree_map(lambda x: jnp.asarray(np.asarray(x)[run]), state)
+    info = {"run_info": runs[run], "checkpoint": meta, **{k: v for k, v in extra.items() if k != "runs"}}
+    return trainer, state, info
+
+
+# ----------------------------------------------------------------------------- playing
+def _where_env(live: jax.Array, new: jax.Array, old: jax.Array) -> jax.Array:
+    return jnp.where(live.reshape(live.shape + (1,) * (new.ndim - 1)), new, old)
+
+
+def _unvisit(table: dict[str, jax.Array], keys: jax.Array, mask: jax.Array) -> dict[str, jax.Array]:
+    """Take the visits of ``keys`` where ``mask`` back out of a lifetime table (the bucket as in
+    :func:`~jaxrl_gen.algos.exploration.global_visit`); tags, used only for the collision rate,
+    are left as they are."""
+    size = table["counts"].shape[0]
+    bits = int(np.log2(size))
+    bucket = (keys[:, 0] >> (32 - bits)).astype(jnp.int32) if bits else jnp.zeros(keys.shape[0], jnp.int32)
+    return {**table, "counts": table["counts"].at[bucket].add(-mask.astype(jnp.int32))}
+
+
+def _keep_finished(module: Any, new: Any, old: Any, live: jax.Array, tr: Transition) -> Any:
+    """Episodic state after a step: per-env entries change only for live episodes; a shared
+    lifetime table (``count``) keeps the live episodes' visits only."""
+    n = live.shape[0]
+    if isinstance(new, dict) and "lifetime" in new:
+        rest = {k: v for k, v in new.items() if k != "lifetime"}
+        out = _keep_finished(module, rest, {k: v for k, v in old.items() if k != "lifetime"}, live, tr)
+        out["lifetime"] = _unvisit(new["lifetime"], module.key_fn(tr.next_env_state, tr.next_obs), ~live)
+        return out
+    return jax.tree_util.tree_map(
+        lambda a, b: _where_env(live, a, b) if a.ndim >= 1 and a.shape[0] == n else a, new, old)
+
+
+def make_player(trainer: Any, episodes: int):
+    """A jitted ``play(state, level, key) -> (rec, int_rewards, per_episode)`` for ``episodes``
+    episodes of ``trainer``'s policy on one level; see the module docstring."""
+    from jaxrl_gen.envs.minigrid import engine as E
+    from jaxrl_gen.envs.spaces import Discrete
+
+    env, params, net = trainer.env, trainer.env_params, trainer.net
+    if not isinstance(trainer.action_space, Discrete) or not hasattr(env, "full_obs"):
+        raise ValueError(f"{trainer.cfg.env}: the exploration analysis needs a MiniGrid task (grid state, 7 actions)")
+    T, n = int(params.max_steps), int(episodes)
+    mods = trainer.algo.intrinsic
+    key_fn = X.key_function(env)
+    step_env = jax.vmap(env.step, in_axes=(0, 0, 0, None))
+    dir_vec = jnp.asarray(E.DIR_TO_VEC)
+    rows = jnp.arange(n)
+
+    def play(state, level, key):
+        obs, env_state = jax.vmap(env.reset_to_level, in_axes=(0, None))(jnp.full((n,), level, jnp.int32), params)
+        episodic = {}
+        for m in mods:
+            ep = m.init_episodic(n, obs, env_state)
+            if isinstance(ep, dict) and "lifetime" in ep:  # count: the trained lifetime table
+                ep = {**ep, "lifetime": state.episodic[m.name]["lifetime"]}
+            episodic[m.name] = ep
+        no = jnp.zeros(n, bool)
+        seen, _, _ = X.episodic_visit(X.episodic_init(n, T + 2), key_fn(env_state, obs), no)
+
+        def step(c, k):
+            obs, st, carry, episodic, seen, live = c
+            k_act, k_env = jax.random.split(k)
+            carry, out = net.apply(state.params, carry, trainer._prep_obs(state.obs_stats, obs), no)
+            action = net.dist(out.dist_params).sample(seed=k_act)
+            nobs, nst, reward, term, trunc, info = step_env(
+                jax.random.split(k_env, n), st, trainer._to_env_action(action), params)
+            done = term | trunc
+            tr = Transition(obs, action, nobs, done, nobs, nst, nst)
+            new_ep, feats = {}, {}
+            for m in mods:
+                e, feats[m.name] = m.on_step(state.intr[m.name], episodic[m.name], tr)
+                new_ep[m.name] = _keep_finished(m, e, episodic[m.name], live, tr)
+            seen_new, _, _ = X.episodic_visit(seen, key_fn(nst, nobs), no)
+            seen = jax.tree_util.tree_map(lambda a, b: _where_env(live, a, b), seen_new, seen)
+            s, s2 = X.base_state(st), X.base_state(nst)
+            front = s.pos + dir_vec[s.dir]
+            fcell = s.grid[rows, front[:, 0], front[:, 1]]
+            rec = {
+                "obs": obs, "next_obs": nobs, "intrinsic": feats, "action": action, "live": live,
+                "done": done & live, "reward": jnp.where(live, reward, 0.0), "success": info["success"] & live,
+                "pos": s.pos, "dir": s.dir, "next_pos": s2.pos,
+                "changed": jnp.any(s.grid != s2.grid, axis=(1, 2)) | (s.carrying != s2.carrying),
+                "front_type": E.cell_type(fcell), "front_state": E.cell_state(fcell),
+                "carry_type": E.cell_type(s.carrying),
+            }
+            return (nobs, nst, carry, new_ep, seen, live & ~done), rec
+
+        init = (obs, env_state, net.initial_carry(n), episodic, seen, jnp.ones(n, bool))
+        (_, _, _, _, seen, _), rec = jax.lax.scan(step, init, jax.random.split(key, T))
+        traj = {"action": rec["action"], "raw_obs": rec.pop("obs"), "next_obs": rec.pop("next_obs"),
+                "intrinsic": rec["intrinsic"], "done": rec["done"]}
+        live = rec["live"]
+        r_int = {m.name: jnp.where(live, m.reward(state.intr[m.name], traj), jnp.nan) for m in mods}
+        feats = rec.pop("intrinsic")
+        per_ep = {"length": live.sum(0), "success": rec["success"].any(0), "return": rec["reward"].sum(0),
+                  "distinct_states": seen["size"]}
+        for name, f in feats.items():
+            if "distinct" in f:  # the bonus's own count at the episode's last step
+                per_ep[f"distinct_states_{name}"] = jnp.sum(jnp.where(rec["done"], f["distinct"], 0), 0)
+        return rec, r_int, per_ep
+
+    return jax.jit(play)
+
+
+# ----------------------------------------------------------------------------- tables
+def _stats(r: np.ndarray, mask: np.ndarray) -> dict[str, Any]:
+    """Mean / std over the masked steps, and the std over episodes of the per-episode means."""
+    steps = int(mask.sum())
+    if steps == 0:
+        return {"steps": 0, "mean": None, "std_steps": None, "std_episodes": None, "sum": 0.0}
+    vals = r[mask]
+    per_ep = [r[:, e][mask[:, e]].mean() for e in range(r.shape[1]) if mask[:, e].any()]
+    return {"steps": steps, "mean": float(vals.mean()), "std_steps": float(vals.std()),
+            "std_episodes": float(np.std(per_ep)), "sum": float(vals.sum())}
+
+
+def _count(mask: np.ndarray) -> dict[str, Any]:
+    return {"steps": int(mask.sum()), "mean": None, "std_steps": None, "std_episodes": None, "sum": None}
+
+
+def interaction_events(rec: dict[str, np.ndarray]) -> np.ndarray:
+    """``[T, E]`` labels of the interaction steps (``""`` elsewhere): what changed the world
+    (``open door``, ``unlock door``, ``close door``, ``open box``, ``pick up key``, ``drop ball``,
+    ...) or ``<action> (no effect)``."""
+    from jaxrl_gen.envs.minigrid import engine as E
+
+    names = {v: k for k, v in E.OBJECT_TO_IDX.items()}
+    a, ch, ft, fs, ct = (rec[k] for k in ("action", "changed", "front_type", "front_state", "carry_type"))
+    out = np.full(a.shape, "", dtype=object)
+    door = {E.LOCKED: "unlock door", E.CLOSED: "open door", E.OPEN: "close door"}
+    for idx in zip(*np.nonzero(rec["live"] & np.isin(a, INTERACT))):
+        act = int(a[idx])
+        if not ch[idx]:
+            out[idx] = f"{ACTIONS[act]} (no effect)"
+        elif act == E.TOGGLE:
+            what = names.get(int(ft[idx]), "?")
+            out[idx] = door.get(int(fs[idx]), "toggle door") if ft[idx] == E.DOOR else f"open {what}"
+        elif act == E.PICKUP:
+            out[idx] = f"pick up {names.get(int(ft[idx]), '?')}"
+        else:
+            what = names.get(int(ct[idx]), "?")
+            out[idx] = f"drop {what}" if ft[idx] == E.EMPTY else f"{ACTIONS[act]} (changes grid)"
+    return out
+
+
+def per_action_table(rec: dict[str, np.ndarray], r_int: np.ndarray | None) -> dict[str, Any]:
+    """Intrinsic reward per action, per group and per interaction event over the live steps."""
+    live, a = rec["live"], rec["action"]
+    f = (lambda m: _stats(r_int, m)) if r_int is not None else _count
+    table: dict[str, Any] = {"actions": {name: f(live & (a == i)) for i, name in enumerate(ACTIONS)}}
+    table["groups"] = {g: f(live & np.isin(a, idx)) for g, idx in GROUPS.items()}
+    table["groups"]["interactions that changed the world"] = f(live & np.isin(a, INTERACT) & rec["changed"])
+    table["groups"]["all steps"] = f(live)
+    ev = interaction_events(rec)
+    table["events"] = {e: f(ev == e) for e in sorted(set(ev[ev != ""].tolist()))}
+    return table
+
+
+def _fmt(v: Any) -> str:
+    return "-" if v is None else f"{v:.4g}"
+
+
+def table_markdown(table: dict[str, Any], head: str) -> str:
+    cols = "| {} | steps | mean | std (steps) | std (episode means) |\n|---|---:|---:|---:|---:|\n"
+
+    def row(k: str, s: dict[str, Any]) -> str:
+        return f"| {k} | {s['steps']} | {_fmt(s['mean'])} | {_fmt(s['std_steps'])} | {_fmt(s['std_episodes'])} |\n"
+
+    out = head + "\n\n## Per action (Table 5.1)\n\n" + cols.format("action")
+    out += "".join(row(k, s) for k, s in table["actions"].items())
+    out += "\n## Groups\n\n" + cols.format("group") + "".join(row(k, s) for k, s in table["groups"].items())
+    out += "\n## Interactions by what they did (Table 5.2)\n\n"
+    if table["events"]:
+        out += cols.format("event") + "".join(row(k, s) for k, s in table["events"].items())
+    else:
+        out += "(no pickup, drop or toggle step)\n"
+    return out
+
+
+# ----------------------------------------------------------------------------- figures
+def _plt():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def _level(trainer: Any, level: int, tile: int):
+    """The level's first state (base env state, numpy) and its render ``[H*tile, W*tile, 3]``."""
+    _, st = trainer.env.reset_to_level(jnp.int32(level), trainer.env_params)
+    s = X.base_state(st)
+    img = np.asarray(trainer.env.render(s, tile, highlight=False)).astype(np.float64) / 255.0
+    # grey, so that colour in a figure only ever means the data (the goal tile is green)
+    grey = img @ np.array([0.299, 0.587, 0.114])
+    return jax.tree_util.tree_map(np.asarray, s), np.repeat(grey[..., None], 3, -1)
+
+
+def _crop(grid: np.ndarray) -> tuple[slice, slice]:
+    """Cells ``[x, y]`` of the bounding box of the level's walls, doors and objects (MultiRoom
+    leaves most of its 25x25 grid empty outside the rooms)."""
+    from jaxrl_gen.envs.minigrid import engine as E
+
+    xs, ys = np.nonzero(~np.isin(grid & 15, (E.EMPTY, E.UNSEEN)))
+    if xs.size == 0:
+        return slice(0, grid.shape[0]), slice(0, grid.shape[1])
+    return slice(xs.min(), xs.max() + 1), slice(ys.min(), ys.max() + 1)
+
+
+def _cells_to_pixels(a: np.ndarray, tile: int) -> np.ndarray:
+    """``[W, H, ...]`` per cell -> ``[H*tile, W*tile, ...]`` image."""
+    return np.repeat(np.repeat(np.swapaxes(a, 0, 1), tile, 0), tile, 1)
+
+
+def _mark_cells(ax: Any, s: Any, xs: slice, ys: slice, tile: int) -> None:
+    from matplotlib import patheffects
+    from matplotlib.patches import Rectangle
+
+    from jaxrl_gen.envs.minigrid import engine as E
+
+    g = s.grid[xs, ys]
+    t, inner = g & 15, (g >> 9) & 15
+    letters = {E.DOOR: "D", E.KEY: "K", E.BALL: "B", E.BOX: "X", E.GOAL: "G"}
+    fx = [patheffects.withStroke(linewidth=2.5, foreground="black")]
+    target = int(s.target)
+    for x in range(g.shape[0]):
+        for y in range(g.shape[1]):
+            c = int(t[x, y])
+            letter = "K" if c == E.BOX and inner[x, y] == E.KEY else letters.get(c)
+            if letter:
+                ax.text((x + 0.5) * tile, (y + 0.5) * tile, letter, color="white", ha="center", va="center",
+                        fontsize=max(7, tile // 2), fontweight="bold", path_effects=fx)
+            if c == E.GOAL or (target and int(g[x, y]) == target):
+                ax.add_patch(Rectangle((x * tile, y * tile), tile, tile, fill=False, ec="yellow", lw=2))
+    px, py = int(s.pos[0]) - xs.start, int(s.pos[1]) - ys.start
+    ax.text((px + 0.5) * tile, (py + 0.5) * tile, "A", color="white", ha="center", va="center",
+            fontsize=max(7, tile // 2), fontweight="bold", path_effects=fx)
+
+
+def _figure(img_cells: tuple[int, int], tile: int, ncb: int):
+    plt = _plt()
+    from matplotlib.gridspec import GridSpec
+
+    w, h = img_cells
+    side = max(4.0, min(9.0, 0.32 * max(w, h)))
+    fig = plt.figure(figsize=(max(4.5, side * w / max(w, h)) + 1.6, max(3.8, side * h / max(w, h) + 1.0)))
+    gs = GridSpec(ncb, 2, width_ratios=[24, 1], figure=fig, wspace=0.08, hspace=0.6)
+    return plt, fig, fig.add_subplot(gs[:, 0]), [fig.add_subplot(gs[i, 1]) for i in range(ncb)]
+
+
+def reward_heatmap(trainer: Any, level: int, rec: dict[str, np.ndarray], r_int: np.ndarray, path: Path,
+                   title: str, attribute: str = "from", tile: int = 24) -> dict[str, Any]:
+    """Fig. 5.6/5.7: per-cell intrinsic reward per episode in three colour channels."""
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import LinearSegmentedColormap, Normalize
+
+    s, img = _level(trainer, level, tile)
+    W, H = s.grid.shape
+    where = rec["pos"] if attribute == "from" else rec["next_pos"]
+    episodes = rec["live"].shape[1]
+    heat = np.zeros((W, H, 3))
+    live, a = rec["live"], rec["action"]
+    r = np.where(live, r_int, 0.0)
+    for ch, (_, idx, _) in enumerate(CHANNELS):
+        m = live & np.isin(a, idx)
+        np.add.at(heat[..., ch], (where[..., 0][m], where[..., 1][m]), r[m])
+    heat /= episodes
+    vmax = float(heat.max()) if heat.max() > 0 else 1.0
+    rgb = np.zeros((W, H, 3))
+    for ch, (_, _, colour) in enumerate(CHANNELS):
+        rgb += heat[..., ch : ch + 1] / vmax * np.asarray(colour)
+    xs, ys = _crop(s.grid)
+    base = img * 0.4
+    comp = np.clip(base + _cells_to_pixels(rgb, tile), 0, 1)
+    comp = comp[ys.start * tile : ys.stop * tile, xs.start * tile : xs.stop * tile]
+    plt, fig, ax, caxes = _figure((xs.stop - xs.start, ys.stop - ys.start), tile, 3)
+    ax.imshow(comp, interpolation="nearest")
+    _mark_cells(ax, s, xs, ys, tile)
+    ax.set_xticks([]), ax.set_yticks([])
+    ax.set_title(title, fontsize=9)
+    where_txt = "the cell acted from" if attribute == "from" else "the cell reached"
+    ax.set_xlabel(f"intrinsic reward per episode at {where_txt} (sum over {episodes} episodes / {episodes})\n"
+                  "A start, G goal, D door, K key, B ball, X box", fontsize=7)
+    norm = Normalize(0, vmax)
+    for cax, (label, _, colour) in zip(caxes, CHANNELS):
+        cmap = LinearSegmentedColormap.from_list(label, [(0, 0, 0), colour])
+        cb = fig.colorbar(ScalarMappable(norm, cmap), cax=cax)
+        cb.set_label(label, fontsize=7)
+        cb.ax.tick_params(labelsize=6)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return {"scale": "per-episode sum at cell", "vmax": vmax, "attribute": attribute,
+            "per_channel_total": {label: float(heat[..., i].sum()) for i, (label, _, _) in enumerate(CHANNELS)}}
+
+
+def visits_heatmap(trainer: Any, level: int, rec: dict[str, np.ndarray], path: Path, title: str,
+                   tile: int = 24) -> np.ndarray:
+    """Fig. 5.9: visits per cell over all episodes (first state of each episode included)."""
+    from matplotlib.cm import ScalarMappable
+    from matplotlib.colors import LogNorm
+
+    plt = _plt()
+    s, img = _level(trainer, level, tile)
+    W, H = s.grid.shape
+    counts = np.zeros((W, H), np.int64)
+    live = rec["live"]
+    first = rec["pos"][0]
+    np.add.at(counts, (first[:, 0], first[:, 1]), 1)
+    np.add.at(counts, (rec["next_pos"][..., 0][live], rec["next_pos"][..., 1][live]), 1)
+    xs, ys = _crop(s.grid)
+    norm = LogNorm(1, max(2, int(counts.max())))
+    cmap = plt.get_cmap("inferno")
+    colours = cmap(norm(np.maximum(counts, 1)))[..., :3]
+    alpha = (counts > 0)[..., None] * 0.9
+    base = img * 0.45
+    comp = base * (1 - _cells_to_pixels(alpha, tile)) + _cells_to_pixels(colours * alpha, tile)
+    comp = comp[ys.start * tile : ys.stop * tile, xs.start * tile : xs.stop * tile]
+    plt, fig, ax, (cax,) = _figure((xs.stop - xs.start, ys.stop - ys.start), tile, 1)
+    ax.imshow(np.clip(comp, 0, 1), interpolation="nearest")
+    _mark_cells(ax, s, xs, ys, tile)
+    ax.set_xticks([]), ax.set_yticks([])
+    ax.set_title(title, fontsize=9)
+    ax.set_xlabel(f"visits per cell over {live.shape[1]} episodes (log scale)\n"
+                  "A start, G goal, D door, K key, B ball, X box", fontsize=7)
+    cb = fig.colorbar(ScalarMappable(norm, cmap), cax=cax)
+    cb.set_label("visits", fontsize=8)
+    fig.savefig(path, dpi=110, bbox_inches="tight")
+    plt.close(fig)
+    return counts
+
+
+# ----------------------------------------------------------------------------- analysis
+def analyse(run_dir: str | Path, run: int = 0, level: int = 0, episodes: int = 100, out: str | Path | None = None,
+            seed: int = 0, attribute: str = "from") -> dict[str, Any]:
+    """Play, tabulate and plot (see the module docstring). Returns ``arrays`` (numpy: per step
+    ``[T, E]`` ``action``, ``live``, ``done``, ``pos``/``next_pos`` ``[T, E, 2]``, ``dir``,
+    ``changed``, ``front_type``, ``front_state``, ``carry_type``, ``reward``, ``success``,
+    ``int_reward`` (NaN where not live; absent without a bonus); per episode ``[E]`` ``length``,
+    ``success``, ``return``, ``distinct_states``), ``table``, ``summary`` and ``files``."""
+    if attribute not in ("from", "to"):
+        raise ValueError(f"--attribute {attribute!r}: one of from, to")
+    if episodes < 1:
+        raise ValueError(f"--episodes {episodes}: at least 1")
+    trainer, state, info = load_run(run_dir, run)
+    cfg = trainer.cfg
+    out = Path(out) if out is not None else Path(run_dir) / "analysis"
+    out.mkdir(parents=True, exist_ok=True)
+    play = make_player(trainer, episodes)
+    rec, r_int, per_ep = jax.device_get(play(state, jnp.int32(level), jax.random.PRNGKey(seed)))
+    arrays = {k: np.asarray(v) for k, v in {**rec, **per_ep}.items()}
+    names = [m.name for m in trainer.algo.intrinsic]
+    bonus = cfg.bonus if cfg.bonus in r_int else (names[0] if names else None)
+    for name, r in r_int.items():
+        arrays["int_reward" if name == bonus else f"int_reward_{name}"] = np.asarray(r)
+    r = arrays.get("int_reward")
+    table = per_action_table(arrays, r)
+    update = info["checkpoint"].get("update")
+    what = f"{bonus or 'no bonus'} ({cfg.algo}) on {cfg.env}"
+    head = (f"# Intrinsic reward per action: {what}, level {level}\n\n"
+            f"{episodes} episodes of the trained stochastic policy of run {run} (seed {info['run_info'].get('seed')}, "
+            f"checkpoint after update {update}) on level seed {level}; all live steps of all episodes, steps after "
+            f"an episode's end excluded.")
+    if r is None:
+        head += "\n\nThe run has no exploration bonus: step counts only."
+    else:
+        head += f" Reward: the run's `{bonus}` bonus as in training (before `int_coef` = {cfg.int_coef})."
+    files = {"per_action.md": out / "per_action.md", "per_action.json": out / "per_action.json"}
+    files["per_action.md"].write_text(table_markdown(table, head))
+    files["per_action.json"].write_text(json.dumps({"bonus": bonus, "env": cfg.env, "level": level, "run": run,
+                                                    "episodes": episodes, **table}, indent=2))
+    title = f"{what}, level {level}, run {run}, update {update}"
+    heat = None
+    if r is not None:
+        files["reward_heatmap.png"] = out / "reward_heatmap.png"
+        heat = reward_heatmap(trainer, level, arrays, r, files["reward_heatmap.png"], title, attribute)
+    files["visits_heatmap.png"] = out / "visits_heatmap.png"
+    visits = visits_heatmap(trainer, level, arrays, files["visits_heatmap.png"], title)
+    arrays["visits"] = visits
+    live = arrays["live"]
+    summary = {
+        "run_dir": str(run_dir), "env": cfg.env, "algo": cfg.algo, "bonus": cfg.bonus, "run": run,
+        "seed": info["run_info"].get("seed"), "checkpoint_update": update, "level": level, "episodes": episodes,
+        "max_steps": int(live.shape[0]), "policy_seed": seed,
+        "success_rate": float(arrays["success"].mean()), "mean_length": float(arrays["length"].mean()),
+        "mean_return": float(arrays["return"].mean()),
+        "mean_distinct_states": float(arrays["distinct_states"].mean()),
+        "cells_visited": int((visits > 0).sum()),
+    }
+    if bonus is not None and f"distinct_states_{bonus}" in arrays:
+        summary["mean_distinct_states_bonus"] = float(arrays[f"distinct_states_{bonus}"].mean())
+    if r is not None:
+        summary["mean_int_reward_per_step"] = float(r[live].mean())
+        summary["reward_heatmap"] = heat
+    files["summary.json"] = out / "summary.json"
+    files["summary.json"].write_text(json.dumps(summary, indent=2))
+    return {"arrays": arrays, "table": table, "summary": summary, "files": {k: str(v) for k, v in files.items()}}
+
+
+# ----------------------------------------------------------------------------- curves
+def _metrics(path: Path) -> list[dict[str, Any]]:
+    p = path / "metrics.jsonl"
+    if not p.exists():
+        raise FileNotFoundError(f"{path}: no metrics.jsonl")
+    rows = []
+    for line in p.read_text().splitlines():
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            break
+    return rows
+
+
+def seed_curves(rows: list[dict[str, Any]], key: str, smooth: int = 1) -> dict[Any, dict[str, np.ndarray]]:
+    """``{setting: {x, mean, std, n}}``: metric ``key`` against ``env_steps``, each run (seed)
+    smoothed over its last ``smooth`` logged values, then mean and std over the runs at each x."""
+    by: dict[Any, dict[Any, list[tuple[int, float]]]] = {}
+    for r in rows:
+        v = r.get(key)
+        if v is not None and not (isinstance(v, float) and math.isnan(v)):
+            by.setdefault(r.get("setting", 0), {}).setdefault(r.get("run", 0), []).append((r["env_steps"], v))
+    out = {}
+    for g, runs in by.items():
+        at: dict[int, list[float]] = {}
+        for pts in runs.values():
+            pts.sort()
+            vals = np.array([v for _, v in pts], np.float64)
+            if smooth > 1:
+                c = np.concatenate([[0.0], np.cumsum(vals)])
+                lo = np.maximum(np.arange(len(vals)) + 1 - smooth, 0)
+                vals = (c[1:] - c[lo]) / (np.arange(len(vals)) + 1 - lo)
+            for (x, _), v in zip(pts, vals):
+                at.setdefault(x, []).append(float(v))
+        xs = np.array(sorted(at))
+        out[g] = {"x": xs, "mean": np.array([np.mean(at[x]) for x in xs]),
+                  "std": np.array([np.std(at[x]) for x in xs]), "n": np.array([len(at[x]) for x in xs])}
+    return out
+
+
+def learning_curves(run_dirs: Sequence[str | Path], out: str | Path, metric: str = "train/success",
+                    labels: Sequence[str] | None = None, smooth: int = 1) -> dict[str, Any]:
+    """Plot ``metric`` (and ``<bonus>/distinct_states`` where logged) of several run directories;
+    see the module docstring. Returns ``{"path", "json", "series"}``."""
+    if labels is not None and len(labels) != len(run_dirs):
+        raise ValueError(f"--labels: {len(labels)} labels for {len(run_dirs)} run directories")
+    series = []
+    for i, d in enumerate(run_dirs):
+        d = Path(d)
+        c = _read_json(d / "config.json")["config"]
+        rows = _metrics(d)
+        bonus, algo = c.get("bonus", "none"), c.get("algo", "?")
+        base = labels[i] if labels else f"{bonus} ({algo})"
+        panels = {"metric": seed_curves(rows, metric, smooth)}
+        if bonus != "none":
+            panels["distinct"] = seed_curves(rows, f"{bonus}/distinct_states", smooth)
+        series.append({"dir": str(d), "label": base, "bonus": bonus, "algo": algo, "env": c.get("env"), **panels})
+    seen_labels = [s["label"] for s in series]
+    for s in series:  # the same method twice: tell the directories apart
+        if seen_labels.count(s["label"]) > 1 and not labels:
+            s["label"] = f"{s['label']} {Path(s['dir']).name}"
+    if not any(s["metric"] for s in series):
+        raise ValueError(f"metric {metric!r} is in none of the runs' metrics.jsonl")
+    has_distinct = any(s.get("distinct") for s in series)
+    plt = _plt()
+    n_pan = 2 if has_distinct else 1
+    fig, axes = plt.subplots(1, n_pan, figsize=(5.6 * n_pan, 4.0), squeeze=False)
+    for s_i, s in enumerate(series):
+        colour = f"C{s_i % 10}"
+        for ax, key, name in zip(axes[0], ("metric", "distinct"), (metric, "distinct states per episode")):
+            for g, cur in (s.get(key) or {}).items():
+                if len(cur["x"]) == 0:
+                    continue
+                lab = s["label"] if len(s[key]) == 1 else f"{s['label']} [setting {g}]"
+                marker = "o" if len(cur["x"]) < 30 else None
+                ax.plot(cur["x"], cur["mean"], color=colour, label=lab, marker=marker, ms=3)
+                ax.fill_between(cur["x"], cur["mean"] - cur["std"], cur["mean"] + cur["std"], color=colour, alpha=0.2)
+    envs = sorted({str(s["env"]) for s in series})
+    seeds = sorted({int(cur["n"].max()) for s in series for cur in s["metric"].values() if len(cur["n"])})
+    for ax, name, title in zip(axes[0], (metric, "distinct states per episode"), (metric, "<bonus>/distinct_states")):
+        ax.set_xlabel("environment frames per run")
+        ax.set_ylabel(name)
+        ax.set_title(title, fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.suptitle(f"{', '.join(envs)}: mean ± std over seeds (n = {'/'.join(map(str, seeds))})"
+                 + (f", each seed smoothed over {smooth} logs" if smooth > 1 else ""), fontsize=10)
+    fig.tight_layout(rect=(0, 0, 1, 0.95))
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    path = out / "curves.png"
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    tolist = lambda panel: {str(g): {k: v.tolist() for k, v in cur.items()} for g, cur in (panel or {}).items()}
+    data = [{**{k: s[k] for k in ("dir", "label", "bonus", "algo", "env")}, "metric": tolist(s["metric"]),
+             "distinct_states": tolist(s.get("distinct"))} for s in series]
+    (out / "curves.json").write_text(json.dumps({"metric": metric, "smooth": smooth, "runs": data}, indent=2))
+    return {"path": str(path), "json": str(out / "curves.json"), "series": series}
+
+
+# ----------------------------------------------------------------------------- CLI
+def _analyse_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m jaxrl_gen.analysis.exploration",
+                                description="Intrinsic reward per action, reward and visitation heatmaps of a trained "
+                                            "exploration agent on one level (see also: ... curves RUN_DIR...).")
+    p.add_argument("run_dir", metavar="RUN_DIR")
+    p.add_argument("--run", type=int, default=0, help="run index in the directory (seed = config seed + run)")
+    p.add_argument("--level", type=int, default=0, help="level seed of the one level played")
+    p.add_argument("--episodes", type=int, default=100)
+    p.add_argument("--seed", type=int, default=0, help="PRNG seed of the policy's action sampling")
+    p.add_argument("--attribute", choices=("from", "to"), default="from",
+                   help="draw a step's reward at the cell acted from or the cell reached")
+    p.add_argument("--out", help="output directory (default RUN_DIR/analysis)")
+    return p
+
+
+def _curves_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m jaxrl_gen.analysis.exploration curves",
+                                description="Learning curves (mean ± std over seeds) of several run directories.")
+    p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
+    p.add_argument("--out", default=".", help="output directory for curves.png / curves.json")
+    p.add_argument("--metric", default="train/success")
+    p.add_argument("--smooth", type=int, default=1, help="moving average over the last K logged values per seed")
+    p.add_argument("--labels", nargs="+", help="one label per run directory (default: bonus (algo))")
+    return p
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        if argv and argv[0] == "curves":
+            a = _curves_parser().parse_args(argv[1:])
+            res = learning_curves(a.run_dirs, a.out, a.metric, a.labels, max(1, a.smooth))
+            print(f"wrote {res['path']} and {res['json']}")
+            return 0
+        a = _analyse_parser().parse_args(argv)
+        res = analyse(a.run_dir, a.run, a.level, a.episodes, a.out, a.seed, a.attribute)
+    except (FileNotFoundError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    s = res["summary"]
+    print(f"{s['episodes']} episodes on level {s['level']}: success {s['success_rate']:.2f}, mean length "
+          f"{s['mean_length']:.1f}, distinct states {s['mean_distinct_states']:.1f}")
+    print("wrote " + ", ".join(res["files"].values()))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

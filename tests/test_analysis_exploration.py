@@ -1,0 +1,131 @@
+"""The exploration analysis on a real (tiny) RIDE run made by the CLI: files written, the
+per-action table equal to a direct NumPy computation from the returned arrays, steps after an
+episode's end excluded, and the learning-curves entry point."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from jaxrl_gen.algos.exploration import ACTION_NAMES
+from jaxrl_gen.analysis import exploration as A
+from jaxrl_gen.run import main as run_main
+
+# level 31 of MultiRoom-N2-S4: a near-random policy reaches its goal within the 40 steps in about
+# one episode in ten, so some episodes end early and leave masked steps behind
+LEVEL, EPISODES = 31, 32
+
+
+def _train(out):
+    # 2 updates of 4 envs x 24 steps: every env finishes an episode (40 steps), so the training
+    # metrics (train/success, ride/distinct_states) have values at the second update
+    args = ["--env", "MultiRoom-N2-S4", "--torso", "minigrid", "--hidden", "[16]", "--num-envs", "4",
+            "--num-steps", "24", "--total-steps", str(4 * 24 * 2), "--log-every", "2", "--num-epochs", "1",
+            "--num-minibatches", "1", "--num-eval-envs", "2", "--eval-steps", "4", "--bonus", "ride",
+            "--int-coef", "0.1", "--out", str(out), "--no-progress"]
+    assert run_main(args) == 0
+    return out
+
+
+def test_analysis_of_a_tiny_ride_run(tmp_path):
+    """One test (so that pytest-xdist trains the run once): train, analyse, check, plot curves."""
+    run_dir = _train(tmp_path / "run")
+    out = tmp_path / "analysis"
+    res = A.analyse(run_dir, run=0, level=LEVEL, episodes=EPISODES, out=out, seed=0)
+    _check_files_and_summary(res, out)
+    _check_per_action_means_match_numpy(res, out)
+    _check_steps_after_the_episode_end_are_masked(res, out)
+    _check_curves_entry_point(run_dir, tmp_path / "curves")
+
+
+def _check_files_and_summary(res, out):
+    for name in ("per_action.md", "per_action.json", "reward_heatmap.png", "visits_heatmap.png", "summary.json"):
+        assert (out / name).stat().st_size > 200, name
+    s = json.loads((out / "summary.json").read_text())
+    a = res["arrays"]
+    assert s["episodes"] == EPISODES and s["level"] == LEVEL and s["bonus"] == "ride"
+    assert s["success_rate"] == pytest.approx(a["success"].mean())
+    assert s["mean_length"] == pytest.approx(a["length"].mean())
+    # distinct full states: at least the first one, at most one per step plus the first
+    assert np.all(a["distinct_states"] >= 1) and np.all(a["distinct_states"] <= a["length"] + 1)
+    assert a["visits"].sum() == a["length"].sum() + EPISODES
+    md = (out / "per_action.md").read_text()
+    assert all(f"| {name} |" in md for name in ACTION_NAMES)
+
+
+def _check_per_action_means_match_numpy(res, out):
+    a = res["arrays"]
+    live, act, r = a["live"], a["action"], a["int_reward"]
+    table = json.loads((out / "per_action.json").read_text())
+    for i, name in enumerate(ACTION_NAMES):
+        m = live & (act == i)
+        row = table["actions"][name]
+        assert row["steps"] == int(m.sum())
+        if m.any():
+            assert row["mean"] == pytest.approx(float(r[m].mean()), rel=1e-6, abs=1e-12)
+            assert row["std_steps"] == pytest.approx(float(r[m].std()), rel=1e-5, abs=1e-12)
+        else:
+            assert row["mean"] is None
+    turns = live & np.isin(act, [0, 1])
+    assert table["groups"]["turn left/right"]["mean"] == pytest.approx(float(r[turns].mean()), rel=1e-6)
+    assert table["groups"]["all steps"]["mean"] == pytest.approx(float(r[live].mean()), rel=1e-6)
+    assert np.all(r[live] >= 0) and np.isfinite(r[live]).all()
+
+
+def _check_steps_after_the_episode_end_are_masked(res, out):
+    a = res["arrays"]
+    T = a["live"].shape[0]
+    t = np.arange(T)[:, None]
+    assert T == 40
+    assert np.array_equal(a["live"], t < a["length"][None, :])  # live up to and including the last step
+    assert np.all(a["done"].sum(0) == 1)  # every episode ends exactly once within max_steps
+    early = a["length"] < T
+    assert early.any() and np.all(a["success"][early])  # some episodes reached the goal early
+    assert np.isnan(a["int_reward"][~a["live"]]).all()
+    table = json.loads((out / "per_action.json").read_text())
+    steps = sum(row["steps"] for row in table["actions"].values())
+    assert steps == a["length"].sum() < T * EPISODES
+
+
+def _check_curves_entry_point(ride_run, tmp_path):
+    assert A.main(["curves", str(ride_run), "--out", str(tmp_path), "--metric", "train/success"]) == 0
+    assert (tmp_path / "curves.png").stat().st_size > 1000
+    data = json.loads((tmp_path / "curves.json").read_text())
+    (run,) = data["runs"]
+    assert run["label"] == "ride (ppo)"
+    rows = [json.loads(line) for line in (ride_run / "metrics.jsonl").read_text().splitlines()]
+    want = [r["ride/distinct_states"] for r in rows if r.get("ride/distinct_states") is not None]
+    assert want and run["distinct_states"]["0"]["mean"] == pytest.approx(want)
+    assert run["metric"]["0"]["x"] == [r["env_steps"] for r in rows if r.get("train/success") is not None]
+
+
+def test_bad_run_dir_exits_2(tmp_path):
+    assert A.main([str(tmp_path / "missing")]) == 2
+    assert A.main(["curves", str(tmp_path / "missing"), "--out", str(tmp_path)]) == 2
+
+
+def test_finished_episodes_leave_the_count_tables_alone():
+    """A masked (finished) env neither changes its episode table nor adds to the shared lifetime
+    table: the result equals visiting the live envs' keys only."""
+    import jax
+    import jax.numpy as jnp
+
+    from jaxrl_gen.algos import exploration as X
+    from jaxrl_gen.algos.plugins import Transition
+    from jaxrl_gen.envs import registry
+
+    env, params = registry.make("MultiRoom-N2-S4")
+    m = X.ExplorationBonus("count", env, params, count_table_bits=8)
+    obs, s0 = jax.vmap(env.reset_to_level, in_axes=(0, None))(jnp.arange(3), params)
+    ep = m.init_episodic(3, obs, s0)
+    ep = {**ep, "lifetime": {**ep["lifetime"], "counts": ep["lifetime"]["counts"].at[5].set(7)}}
+    live = jnp.array([True, False, True])
+    tr = Transition(obs, jnp.zeros(3, jnp.int32), obs, jnp.zeros(3, bool), obs, s0, s0)
+    new, _ = m.on_step({}, ep, tr)
+    kept = A._keep_finished(m, new, ep, live, tr)
+    keys = m.key_fn(s0, obs)
+    want, _, _ = X.global_visit(ep["lifetime"], keys[np.array([0, 2])])
+    assert np.array_equal(kept["lifetime"]["counts"], want["counts"])
+    assert int(kept["visits"]["size"][1]) == 0 and np.asarray(kept["visits"]["size"])[[0, 2]].tolist() == [1, 1]
