@@ -124,3 +124,18 @@ def test_sigint_mid_run_leaves_a_resumable_run_dir(tmp_path):
     assert r.returncode == 0, r.stderr
     rows = _rows(out)
     assert sorted({x["update"] for x in rows}) == list(range(400))
+
+
+def test_several_seeds_of_a_while_loop_generator_finish_on_the_cpu(tmp_path):
+    """Regression: XLA's CPU concurrency-optimised scheduler deadlocked the vmapped MultiRoom
+    generator (a lax.while_loop) with >= 2 seeds; importing jaxrl_gen turns it off."""
+    args = ["--env", "MultiRoom-N2-S4", "--torso", "minigrid", "--hidden", "[16]", "--num-envs", "4",
+            "--num-steps", "8", "--total-steps", "32", "--num-seeds", "3", "--log-every", "1", "--num-eval-envs", "2",
+            "--eval-steps", "4", "--out", str(tmp_path / "run"), "--no-progress"]
+    try:
+        r = _cli(*args, timeout=240)
+    except subprocess.TimeoutExpired:
+        pytest.fail("3-seed MultiRoom run hung (XLA CPU scheduler deadlock)")
+    assert r.returncode == 0, r.stderr[-2000:]
+    rows = [json.loads(line) for line in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
+    assert {row["run"] for row in rows} == {0, 1, 2}
