@@ -19,6 +19,10 @@ import jax.numpy as jnp
 from flax import struct
 
 
+#: exploration bonuses (:mod:`jaxrl_gen.algos.exploration`); "none" = no intrinsic reward
+BONUSES = ("none", "ride", "count", "rnd", "icm", "only_episodic_counts", "no_episodic_counts")
+
+
 class ConfigError(ValueError):
     """Bad user input; the CLI prints it and exits with code 2 before anything compiles."""
 
@@ -88,8 +92,7 @@ class Config:
     int_coef: float = _f(0.0, "intrinsic reward coefficient", traced=True)
     coefs: dict = _f({}, "algorithm-specific traced coefficients, e.g. {aug_coef = 0.1}")
     # exploration (static; see jaxrl_gen.algos.exploration)
-    bonus: str = _f("none", "exploration bonus (intrinsic reward, scaled by int_coef)",
-                    choices=("none", "ride", "count", "rnd", "icm", "only_episodic_counts", "no_episodic_counts"))
+    bonus: str = _f("none", "exploration bonus (intrinsic reward, scaled by int_coef)", choices=BONUSES)
     count_table_bits: int = _f(22, "log2 buckets of the training-lifetime state-count table (bonus=count)")
     # evaluation and logging (static)
     num_eval_envs: int = _f(64, "environments per evaluation (train levels and held-out levels)")

@@ -21,21 +21,9 @@ from typing import Any
 import numpy as np
 
 from jaxrl_gen.plots import curves
+from jaxrl_gen.rundir import read_metrics
 
 METRICS = ("eval_test/return", "eval_train/return", "train/episode_return", "eval_test/success", "eval_train/success")
-
-
-def _read_rows(path: Path) -> list[dict[str, Any]]:
-    p = path / "metrics.jsonl"
-    if not p.exists():
-        return []
-    out = []
-    for line in p.read_text().splitlines():
-        try:
-            out.append(json.loads(line))
-        except json.JSONDecodeError:
-            break
-    return out
 
 
 def _label(params: dict[str, Any]) -> str:
@@ -57,7 +45,7 @@ def load(dirs: list[Path]) -> list[dict[str, Any]]:
         prefix = f"{d.name}: " if len(dirs) > 1 else ""
         for part in parts:
             cfg = json.loads((part / "config.json").read_text())["config"]
-            for r in _read_rows(part):
+            for r in read_metrics(part):
                 s = r.get("setting", 0)
                 label = _label(settings[s]) if settings else f"{cfg['algo']}"
                 rows.append({**r, "group": prefix + label, "task": cfg["env"], "source": str(d)})

@@ -39,6 +39,20 @@ def _atomic_write(path: Path, data: bytes) -> None:
     os.replace(tmp, path)
 
 
+def read_metrics(run_dir: str | Path) -> list[dict[str, Any]]:
+    """The rows of ``run_dir/metrics.jsonl`` (``[]`` if there is none), without creating anything."""
+    path = Path(run_dir) / "metrics.jsonl"
+    if not path.exists():
+        return []
+    rows = []
+    for line in path.read_text().splitlines():
+        try:
+            rows.append(json.loads(line))
+        except json.JSONDecodeError:
+            break  # a line cut by a crash: everything before it is kept
+    return rows
+
+
 class RunDir:
     def __init__(self, path: str | Path):
         self.path = Path(path)
@@ -70,15 +84,7 @@ class RunDir:
             os.fsync(f.fileno())
 
     def read_metrics(self) -> list[dict[str, Any]]:
-        if not self.metrics_path.exists():
-            return []
-        rows = []
-        for line in self.metrics_path.read_text().splitlines():
-            try:
-                rows.append(json.loads(line))
-            except json.JSONDecodeError:
-                break  # a line cut by a crash: everything before it is kept
-        return rows
+        return read_metrics(self.path)
 
     def truncate_metrics(self, before_update: int) -> None:
         """Keep only rows of updates ``< before_update`` (those covered by the checkpoint)."""

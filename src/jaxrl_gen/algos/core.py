@@ -99,11 +99,11 @@ class TrainState:
     update: jax.Array
 
 
-def _global_norm(tree: Any) -> jax.Array:
+def global_norm(tree: Any) -> jax.Array:
     return jnp.sqrt(sum(jnp.sum(jnp.square(x)) for x in jax.tree_util.tree_leaves(tree)))
 
 
-def _nanmean(x: jax.Array, mask: jax.Array) -> jax.Array:
+def nanmean(x: jax.Array, mask: jax.Array) -> jax.Array:
     n = mask.sum()
     return jnp.where(n > 0, jnp.where(mask, x, 0.0).sum() / jnp.maximum(n, 1), jnp.nan)
 
@@ -390,7 +390,7 @@ class Trainer:
                 for g in phase.groups:
                     upd, opt_state[g] = opt.update(g_net[g], opt_state[g], params[g])
                     params[g] = optax.apply_updates(params[g], jax.tree_util.tree_map(lambda u: -lr * u, upd))
-                metrics[f"grad_norm/{phase.kind}"] = _global_norm(g_net)
+                metrics[f"grad_norm/{phase.kind}"] = global_norm(g_net)
                 new_terms = {}
                 for t in self.algo.loss_terms:
                     p_own, s_own = terms[t.name]
@@ -439,9 +439,9 @@ class Trainer:
             metrics.update({f"{m.name}/{n}": v for n, v in mm.items()})
         ep = traj["episode"]
         metrics.update({
-            "train/episode_return": _nanmean(ep["return"], ep["done"]),
-            "train/episode_length": _nanmean(ep["length"].astype(jnp.float32), ep["done"]),
-            "train/success": _nanmean(ep["success"].astype(jnp.float32), ep["done"]),
+            "train/episode_return": nanmean(ep["return"], ep["done"]),
+            "train/episode_length": nanmean(ep["length"].astype(jnp.float32), ep["done"]),
+            "train/success": nanmean(ep["success"].astype(jnp.float32), ep["done"]),
             "train/episodes": ep["done"].sum().astype(jnp.float32),
             "train/reward": traj["ext_reward"].mean(),
         })
@@ -471,7 +471,7 @@ class Trainer:
         z = jnp.zeros(n)
         init = (obs, env_state, self.net.initial_carry(n), z, z, z, jnp.zeros(n, bool))
         (_, _, _, ret, length, succ, fin), _ = jax.lax.scan(step, init, jax.random.split(key, self.eval_steps))
-        return {"return": _nanmean(ret, fin), "length": _nanmean(length, fin), "success": _nanmean(succ, fin),
+        return {"return": nanmean(ret, fin), "length": nanmean(length, fin), "success": nanmean(succ, fin),
                 "episodes": fin.sum().astype(jnp.float32)}
 
     def _evaluate_all(self, state: TrainState) -> dict[str, jax.Array]:

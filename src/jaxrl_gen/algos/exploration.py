@@ -47,9 +47,9 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from jaxrl_gen.algos.core import global_norm, nanmean
 from jaxrl_gen.algos.plugins import IntrinsicReward, Transition
-
-BONUSES = ("none", "ride", "count", "rnd", "icm", "only_episodic_counts", "no_episodic_counts")
+from jaxrl_gen.config import BONUSES
 #: the thesis's methods and ablations as configuration (Fig. 5.3, 5.4): name -> options
 METHODS: dict[str, dict[str, Any]] = {
     "ride": {"bonus": "ride"},
@@ -126,13 +126,18 @@ def global_init(bits: int) -> dict[str, jax.Array]:
     return {"counts": jnp.zeros(2**bits, jnp.int32), "tags": jnp.zeros(2**bits, jnp.uint32)}
 
 
+def bucket_of(keys: jax.Array, size: int) -> jax.Array:
+    """Bucket of each key ``[N, 2]`` in a lifetime table of ``size`` (a power of 2): the top bits
+    of the first hash."""
+    bits = int(np.log2(size))
+    return (keys[:, 0] >> (32 - bits)).astype(jnp.int32) if bits else jnp.zeros(keys.shape[0], jnp.int32)
+
+
 def global_visit(table: dict[str, jax.Array], keys: jax.Array) -> tuple[dict[str, jax.Array], jax.Array, jax.Array]:
     """Count visits of ``keys`` ``[N, 2]`` in the training-lifetime table (bucket = top bits of the
     first hash, tag = the second); returns the table, each key's count after this step's visits
     (visits of the same bucket in one step all count) and whether its bucket held another state."""
-    size = table["counts"].shape[0]
-    bits = int(np.log2(size))
-    bucket = (keys[:, 0] >> (32 - bits)).astype(jnp.int32) if bits else jnp.zeros(keys.shape[0], jnp.int32)
+    bucket = bucket_of(keys, table["counts"].shape[0])
     clash = (table["counts"][bucket] > 0) & (table["tags"][bucket] != keys[:, 1])
     counts = table["counts"].at[bucket].add(1)
     tags = table["tags"].at[bucket].set(keys[:, 1])
@@ -203,30 +208,22 @@ class ExplorationBonus(IntrinsicReward):
         self.embed = StateEmbedding()
         self.num_actions = int(env.action_space(env_params).n)
 
-    # models: ride/icm/no_episodic_counts learn phi + forward + inverse; rnd has target + predictor
-    def _models(self, num_actions: int, dim: int) -> dict[str, nn.Module]:
-        if self.kind in _EMBED:
-            return {"embed": self.embed, "forward": ForwardModel(dim, num_actions), "inverse": InverseModel(num_actions)}
-        if self.kind == "rnd":
-            return {"predictor": StateEmbedding()}
-        return {}
-
     def init(self, key: jax.Array, obs: jax.Array, num_actions: int) -> Any:
+        """ride/icm/no_episodic_counts learn phi + forward + inverse models; rnd a predictor of a
+        frozen random target; the count-based bonuses have no parameters."""
         k_embed, k_fw, k_inv, k_target = jax.random.split(key, 4)
         one = obs[:1]
         state: dict[str, Any] = {}
         if self.kind in _EMBED or self.kind == "rnd":
             phi_params = self.embed.init(k_embed, one)
-            dim = self.embed.apply(phi_params, one).shape[-1]
-            models = self._models(num_actions, dim)
             if self.kind == "rnd":
                 params = {"predictor": phi_params}
-                state["target"] = StateEmbedding().init(k_target, one)
+                state["target"] = self.embed.init(k_target, one)
             else:
-                phi = jnp.zeros((1, dim))
+                phi = jnp.zeros((1, self.embed.apply(phi_params, one).shape[-1]))
                 params = {"embed": phi_params,
-                          "forward": models["forward"].init(k_fw, phi, jnp.zeros(1, jnp.int32)),
-                          "inverse": models["inverse"].init(k_inv, phi, phi)}
+                          "forward": ForwardModel(phi.shape[-1], num_actions).init(k_fw, phi, jnp.zeros(1, jnp.int32)),
+                          "inverse": InverseModel(num_actions).init(k_inv, phi, phi)}
             state["params"] = params
             state["opt_state"] = self._optimizer().init(params)
         return state
@@ -267,7 +264,7 @@ class ExplorationBonus(IntrinsicReward):
         obs, nxt = _flat(traj["raw_obs"]), _flat(traj["next_obs"])
         p = jax.lax.stop_gradient(state["params"])
         if self.kind == "rnd":
-            err = StateEmbedding().apply(p["predictor"], nxt) - StateEmbedding().apply(state["target"], nxt)
+            err = self.embed.apply(p["predictor"], nxt) - self.embed.apply(state["target"], nxt)
             return jnp.linalg.norm(err, axis=-1).reshape(T, N)
         phi, phi_next = self._phi(p, obs), self._phi(p, nxt)
         if self.kind == "icm":
@@ -285,8 +282,8 @@ class ExplorationBonus(IntrinsicReward):
         nxt = _flat(traj["next_obs"])
         per_t = lambda x: x.reshape(T, N).mean(1).sum()
         if self.kind == "rnd":
-            err = StateEmbedding().apply(params["predictor"], nxt) - jax.lax.stop_gradient(
-                StateEmbedding().apply(state["target"], nxt))
+            err = self.embed.apply(params["predictor"], nxt) - jax.lax.stop_gradient(
+                self.embed.apply(state["target"], nxt))
             loss = per_t(jnp.linalg.norm(err, axis=-1))
             return _coef(hp, "rnd_coef") * loss, {"rnd_loss": loss}
         action = _flat(traj["action"])
@@ -303,11 +300,11 @@ class ExplorationBonus(IntrinsicReward):
     def update(self, state: Any, traj: dict[str, Any], hp: Any, key: jax.Array) -> tuple[Any, dict[str, jax.Array]]:
         feats = traj["intrinsic"][self.name]
         done = traj["done"]
-        metrics = {"distinct_states": _masked_mean(feats["distinct"].astype(jnp.float32), done)}
+        metrics = {"distinct_states": nanmean(feats["distinct"].astype(jnp.float32), done)}
         r_int = traj.get("int_reward", {}).get(self.name)
         if r_int is not None and traj["action"].ndim == 2:
             for a, name in enumerate(ACTION_NAMES[: self.num_actions]):
-                metrics[f"reward_{name}"] = _masked_mean(r_int, traj["action"] == a)
+                metrics[f"reward_{name}"] = nanmean(r_int, traj["action"] == a)
         if self.kind == "count":
             metrics["collision_rate"] = feats["clash"].mean()
         if "params" not in state:
@@ -322,14 +319,8 @@ class ExplorationBonus(IntrinsicReward):
         return {**state, "params": params, "opt_state": opt_state}, metrics
 
 
-def _masked_mean(x: jax.Array, mask: jax.Array) -> jax.Array:
-    """Mean of ``x`` where ``mask``; NaN where nothing is masked in (as the core's episode stats)."""
-    n = mask.sum()
-    return jnp.where(n > 0, jnp.where(mask, x, 0.0).sum() / jnp.maximum(n, 1), jnp.nan)
-
-
 def _clip(tree: Any, max_norm: jax.Array) -> Any:
-    norm = jnp.sqrt(sum(jnp.sum(jnp.square(g)) for g in jax.tree_util.tree_leaves(tree)))
+    norm = global_norm(tree)
     scale = jnp.minimum(1.0, max_norm / jnp.maximum(norm, 1e-12))
     return jax.tree_util.tree_map(lambda g: g * scale, tree)
 

@@ -117,12 +117,10 @@ def _where_env(live: jax.Array, new: jax.Array, old: jax.Array) -> jax.Array:
 
 
 def _unvisit(table: dict[str, jax.Array], keys: jax.Array, mask: jax.Array) -> dict[str, jax.Array]:
-    """Take the visits of ``keys`` where ``mask`` back out of a lifetime table (the bucket as in
+    """Take the visits of ``keys`` where ``mask`` back out of a lifetime table (the buckets of
     :func:`~jaxrl_gen.algos.exploration.global_visit`); tags, used only for the collision rate,
     are left as they are."""
-    size = table["counts"].shape[0]
-    bits = int(np.log2(size))
-    bucket = (keys[:, 0] >> (32 - bits)).astype(jnp.int32) if bits else jnp.zeros(keys.shape[0], jnp.int32)
+    bucket = X.bucket_of(keys, table["counts"].shape[0])
     return {**table, "counts": table["counts"].at[bucket].add(-mask.astype(jnp.int32))}
 
 
@@ -508,16 +506,11 @@ def analyse(run_dir: str | Path, run: int = 0, level: int = 0, episodes: int = 1
 
 # ----------------------------------------------------------------------------- curves
 def _metrics(path: Path) -> list[dict[str, Any]]:
-    p = path / "metrics.jsonl"
-    if not p.exists():
+    from jaxrl_gen.rundir import read_metrics
+
+    if not (path / "metrics.jsonl").exists():
         raise FileNotFoundError(f"{path}: no metrics.jsonl")
-    rows = []
-    for line in p.read_text().splitlines():
-        try:
-            rows.append(json.loads(line))
-        except json.JSONDecodeError:
-            break
-    return rows
+    return read_metrics(path)
 
 
 def seed_curves(rows: list[dict[str, Any]], key: str, smooth: int = 1) -> dict[Any, dict[str, np.ndarray]]:
