@@ -139,3 +139,27 @@ def test_several_seeds_of_a_while_loop_generator_finish_on_the_cpu(tmp_path):
     assert r.returncode == 0, r.stderr[-2000:]
     rows = [json.loads(line) for line in (tmp_path / "run" / "metrics.jsonl").read_text().splitlines()]
     assert {row["run"] for row in rows} == {0, 1, 2}
+
+
+_MANY_INITS = """
+import jax
+from jaxrl_gen.algos.core import Trainer, batch_hparams, run_keys
+from jaxrl_gen.algos.registry import config_for
+cfg = config_for("ppo", {"env": "GridNav-5x5", "num_envs": 8, "num_steps": 8, "num_seeds": 32,
+                         "total_steps": 64, "log_every": 1, "num_eval_envs": 2})
+tr = Trainer(cfg)
+for _ in range(3):
+    jax.block_until_ready(tr.init(run_keys(cfg), batch_hparams(cfg)))
+print("done")
+"""
+
+
+def test_initialising_many_runs_does_not_deadlock_the_cpu():
+    """Regression: vmapping the network init over 32 runs made the orthogonal initialisers one
+    batched LAPACK QR each, and two such QR kernels at once deadlocked XLA's CPU thread pool (3 of
+    4 tries hung, with or without the scheduler flag); runs are now initialised one after another."""
+    try:
+        r = subprocess.run([sys.executable, "-c", _MANY_INITS], capture_output=True, text=True, timeout=180, cwd=ROOT)
+    except subprocess.TimeoutExpired:
+        pytest.fail("initialising 32 runs hung (batched QR deadlock)")
+    assert r.returncode == 0 and "done" in r.stdout, r.stderr[-2000:]

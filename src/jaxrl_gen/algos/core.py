@@ -161,7 +161,7 @@ class Trainer:
         self.eval_steps = cfg.eval_steps or int(self.env_params.max_steps)
         self.chunk = jax.jit(self._chunk)
         self.train = jax.jit(self._train)
-        self.init = jax.jit(jax.vmap(self._init))
+        self.init = jax.jit(self._init_runs)
 
     # ---------------------------------------------------------------- helpers
     @property
@@ -213,6 +213,13 @@ class Trainer:
             ret_stats=RunningStats.create(()), ret_acc=jnp.zeros(self.cfg.num_envs), key=k_run,
             update=jnp.zeros((), jnp.int32),
         )
+
+    def _init_runs(self, keys: jax.Array, hp: HParams) -> TrainState:
+        """Every run's initial state, one run after another (``lax.map``), not vmapped: the vmapped
+        orthogonal initialisers become batched LAPACK QR calls, whose CPU kernel (jaxlib 0.10.2,
+        ``ParallelBatchMap``) can deadlock XLA's thread pool when two run at once. Init runs once, so
+        the sequential loop costs nothing that matters."""
+        return jax.lax.map(lambda a: self._init(*a), (keys, hp))
 
     # ---------------------------------------------------------------- rollout
     def _rollout(self, state: TrainState, hp: HParams):
@@ -495,7 +502,7 @@ class Trainer:
 
     def _train(self, keys: jax.Array, hp: HParams):
         """The whole run as one program: init, then every chunk. Metrics are ``[chunks, K, runs]``."""
-        state = jax.vmap(self._init)(keys, hp)
+        state = self._init_runs(keys, hp)
 
         def body(s, c):
             s, m, ev = self._chunk(s, hp, c * self.cfg.log_every)
