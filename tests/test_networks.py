@@ -11,7 +11,7 @@ from jaxrl_gen.algos.core import Trainer, batch_hparams, run_keys
 from jaxrl_gen.algos.registry import validate
 from jaxrl_gen.config import ConfigError, build
 from jaxrl_gen.envs.spaces import Discrete
-from jaxrl_gen.networks import ActorCritic, NetConfig, Recurrent, zero_carry
+from jaxrl_gen.networks import ActorCritic, NetConfig, Recurrent, StridedConv3x3, zero_carry
 
 leaves = jax.tree_util.tree_leaves
 shapes = lambda tree: jax.tree_util.tree_map(lambda x: x.shape, tree)
@@ -167,3 +167,17 @@ def test_ppo_lstm_two_layers_trains_and_replays_sequences():
     assert all(np.isfinite(x).all() for x in leaves((s2.params, s2.carry)))
     assert any(not np.allclose(a, b) for a, b in zip(leaves(s2.params), leaves(s.params)))
     assert any(np.abs(x).sum() > 0 for x in leaves(s2.carry["agent"][1]))  # the top layer's carry is live
+
+
+@pytest.mark.parametrize("hw", [(7, 7), (4, 4), (2, 2), (1, 1), (5, 8)])
+def test_strided_conv_is_flax_conv_with_the_same_params(hw):
+    """The slice-and-matmul 3x3 stride-2 conv computes nn.Conv(k=3, s=2, p=1), values and grads."""
+    x = jax.random.normal(jax.random.PRNGKey(1), (3, *hw, 4))
+    ours, ref = StridedConv3x3(6), nn.Conv(6, (3, 3), strides=(2, 2), padding=1)
+    params = ours.init(jax.random.PRNGKey(0), x)
+    params = jax.tree_util.tree_map(lambda p: p + jax.random.normal(jax.random.PRNGKey(2), p.shape), params)
+    assert shapes(params) == shapes(ref.init(jax.random.PRNGKey(0), x))
+    np.testing.assert_allclose(ours.apply(params, x), ref.apply(params, x), rtol=1e-5, atol=1e-5)
+    loss = lambda m: (lambda p: jnp.sin(m.apply(p, x)).sum())
+    for a, b in zip(leaves(jax.grad(loss(ours))(params)), leaves(jax.grad(loss(ref))(params))):
+        np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-4)

@@ -55,6 +55,25 @@ class MLPTorso(nn.Module):
         return x
 
 
+class StridedConv3x3(nn.Module):
+    """``nn.Conv(features, (3, 3), strides=2, padding=1)`` with the same parameters (``kernel``
+    HWIO, ``bias``), computed as 9 strided slices and one matmul: 3-4x faster than XLA's CPU
+    convolution on MiniGrid's 7x7 views (measured at batch 64-2048), and the same function."""
+
+    features: int
+    kernel_init: Callable = nn.initializers.lecun_normal()
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:
+        n, h, w, c = x.shape
+        kernel = self.param("kernel", self.kernel_init, (3, 3, c, self.features))
+        bias = self.param("bias", nn.initializers.zeros_init(), (self.features,))
+        ho, wo = (h - 1) // 2 + 1, (w - 1) // 2 + 1
+        xp = jnp.pad(x, ((0, 0), (1, 1), (1, 1), (0, 0)))
+        cols = [xp[:, i:i + 2 * ho - 1:2, j:j + 2 * wo - 1:2, :] for i in range(3) for j in range(3)]
+        return jnp.concatenate(cols, -1) @ kernel.reshape(9 * c, self.features) + bias
+
+
 class MiniGridTorso(nn.Module):
     """RIDE's MiniGrid conv stack: 3 x [conv 3x3 stride 2 padding 1, ELU] (7x7 -> 4 -> 2 -> 1), then
     ReLU dense layers (always ReLU: the ``activation`` option is the MLP torso's)."""
@@ -66,8 +85,8 @@ class MiniGridTorso(nn.Module):
     @nn.compact
     def __call__(self, x):
         x = x.astype(jnp.float32) * self.scale
-        for c in self.channels:
-            x = nn.elu(nn.Conv(c, (3, 3), strides=(2, 2), padding=1, kernel_init=_ortho(np.sqrt(2)))(x))
+        for i, c in enumerate(self.channels):
+            x = nn.elu(StridedConv3x3(c, _ortho(np.sqrt(2)), name=f"Conv_{i}")(x))
         x = x.reshape((x.shape[0], -1))
         for h in self.hidden:
             x = nn.relu(nn.Dense(h, kernel_init=_ortho(np.sqrt(2)))(x))

@@ -50,6 +50,7 @@ import optax
 from jaxrl_gen.algos.core import global_norm, nanmean
 from jaxrl_gen.algos.plugins import IntrinsicReward, Transition
 from jaxrl_gen.config import BONUSES
+from jaxrl_gen.networks import StridedConv3x3
 #: the thesis's methods and ablations as configuration (Fig. 5.3, 5.4): name -> options
 METHODS: dict[str, dict[str, Any]] = {
     "ride": {"bonus": "ride"},
@@ -156,8 +157,8 @@ class StateEmbedding(nn.Module):
         x = obs.astype(jnp.float32) / 255.0
         if x.ndim == 2:
             x = x[..., None, None]
-        for c in self.channels:
-            x = nn.elu(nn.Conv(c, (3, 3), strides=(2, 2), padding=((1, 1), (1, 1)))(x))
+        for i, c in enumerate(self.channels):
+            x = nn.elu(StridedConv3x3(c, name=f"Conv_{i}")(x))
         return x.reshape((x.shape[0], -1))
 
 
