@@ -129,3 +129,19 @@ def test_finished_episodes_leave_the_count_tables_alone():
     want, _, _ = X.global_visit(ep["lifetime"], keys[np.array([0, 2])])
     assert np.array_equal(kept["lifetime"]["counts"], want["counts"])
     assert int(kept["visits"]["size"][1]) == 0 and np.asarray(kept["visits"]["size"])[[0, 2]].tolist() == [1, 1]
+
+
+def test_frames_to_threshold_per_seed_on_known_rows():
+    """First env_steps where each seed's smoothed metric reaches the threshold, None when never."""
+    vals = {0: [0.0, 0.5, 1.0, 1.0], 1: [0.0, 0.0, 0.0, 0.2], 2: [1.0, 0.0, 1.0, 1.0]}
+    rows = [{"env_steps": 100 * (i + 1), "run": r, "setting": 0, "m": v}
+            for r, vs in vals.items() for i, v in enumerate(vs)]
+    rows.append({"env_steps": 500, "run": 0, "setting": 0, "m": None})  # unlogged values are skipped
+    (t,) = A.frames_to(rows, "m", 0.9).values()
+    assert t["frames"] == {0: 300, 1: None, 2: 100} and t["reached"] == 2 and t["runs"] == 3
+    assert t["final"] == {0: 1.0, 1: 0.2, 2: 1.0}
+    # means of the last 2 logs (the first log alone): run 0 -> 0 .25 .75 1, run 2 -> 1 .5 .5 1
+    (t2,) = A.frames_to(rows, "m", 0.7, smooth=2).values()
+    assert t2["frames"] == {0: 300, 1: None, 2: 100}
+    (t3,) = A.frames_to(rows, "m", 0.8, smooth=2).values()
+    assert t3["frames"] == {0: 400, 1: None, 2: 100}

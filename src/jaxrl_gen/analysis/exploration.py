@@ -513,25 +513,35 @@ def _metrics(path: Path) -> list[dict[str, Any]]:
     return read_metrics(path)
 
 
-def seed_curves(rows: list[dict[str, Any]], key: str, smooth: int = 1) -> dict[Any, dict[str, np.ndarray]]:
-    """``{setting: {x, mean, std, n}}``: metric ``key`` against ``env_steps``, each run (seed)
-    smoothed over its last ``smooth`` logged values, then mean and std over the runs at each x."""
+def per_seed(rows: list[dict[str, Any]], key: str, smooth: int = 1) -> dict[Any, dict[Any, tuple[np.ndarray, np.ndarray]]]:
+    """``{setting: {run: (env_steps, values)}}``: metric ``key`` of each run (seed), sorted by
+    ``env_steps`` and smoothed over its last ``smooth`` logged values."""
     by: dict[Any, dict[Any, list[tuple[int, float]]]] = {}
     for r in rows:
         v = r.get(key)
         if v is not None and not (isinstance(v, float) and math.isnan(v)):
             by.setdefault(r.get("setting", 0), {}).setdefault(r.get("run", 0), []).append((r["env_steps"], v))
-    out = {}
+    out: dict[Any, dict[Any, tuple[np.ndarray, np.ndarray]]] = {}
     for g, runs in by.items():
-        at: dict[int, list[float]] = {}
-        for pts in runs.values():
+        for run, pts in runs.items():
             pts.sort()
             vals = np.array([v for _, v in pts], np.float64)
             if smooth > 1:
                 c = np.concatenate([[0.0], np.cumsum(vals)])
                 lo = np.maximum(np.arange(len(vals)) + 1 - smooth, 0)
                 vals = (c[1:] - c[lo]) / (np.arange(len(vals)) + 1 - lo)
-            for (x, _), v in zip(pts, vals):
+            out.setdefault(g, {})[run] = (np.array([x for x, _ in pts]), vals)
+    return out
+
+
+def seed_curves(rows: list[dict[str, Any]], key: str, smooth: int = 1) -> dict[Any, dict[str, np.ndarray]]:
+    """``{setting: {x, mean, std, n}}``: metric ``key`` against ``env_steps``, each run (seed)
+    smoothed over its last ``smooth`` logged values, then mean and std over the runs at each x."""
+    out = {}
+    for g, runs in per_seed(rows, key, smooth).items():
+        at: dict[int, list[float]] = {}
+        for xs, vals in runs.values():
+            for x, v in zip(xs.tolist(), vals):
                 at.setdefault(x, []).append(float(v))
         xs = np.array(sorted(at))
         out[g] = {"x": xs, "mean": np.array([np.mean(at[x]) for x in xs]),
@@ -539,10 +549,45 @@ def seed_curves(rows: list[dict[str, Any]], key: str, smooth: int = 1) -> dict[A
     return out
 
 
+def frames_to(rows: list[dict[str, Any]], key: str, threshold: float, smooth: int = 1) -> dict[Any, dict[str, Any]]:
+    """``{setting: {runs, reached, frames, final}}``: per run (seed), the first ``env_steps`` at
+    which the smoothed metric is >= ``threshold`` (None if never), and its last smoothed value."""
+    out = {}
+    for g, runs in per_seed(rows, key, smooth).items():
+        frames, final = {}, {}
+        for run, (xs, vals) in sorted(runs.items()):
+            hit = np.nonzero(vals >= threshold)[0]
+            frames[run] = int(xs[hit[0]]) if len(hit) else None
+            final[run] = float(vals[-1])
+        out[g] = {"runs": len(runs), "reached": sum(f is not None for f in frames.values()),
+                  "frames": frames, "final": final}
+    return out
+
+
+def frames_to_markdown(series: list[dict[str, Any]], metric: str, threshold: float, smooth: int) -> str:
+    """A table of :func:`frames_to` per run directory (and setting)."""
+    lines = [f"Frames per run until `{metric}` (each seed smoothed over {smooth} logs) first reaches "
+             f"{threshold:g}; mean over the seeds that reached it.", "",
+             "| run | env | seeds reached | frames to threshold (mean) | per seed | final value (mean ± std) |",
+             "|---|---|---|---:|---|---|"]
+    for s in series:
+        for g, t in s["frames_to"].items():
+            hit = [f for f in t["frames"].values() if f is not None]
+            mean = f"{np.mean(hit):,.0f}" if hit else "never"
+            per = ", ".join("—" if f is None else f"{f:,}" for f in t["frames"].values())
+            fin = np.array(list(t["final"].values()))
+            lab = s["label"] if len(s["frames_to"]) == 1 else f"{s['label']} [setting {g}]"
+            lines.append(f"| {lab} | {s['env']} | {t['reached']}/{t['runs']} | {mean} | {per} | "
+                         f"{fin.mean():.3f} ± {fin.std():.3f} |")
+    return "\n".join(lines) + "\n"
+
+
 def learning_curves(run_dirs: Sequence[str | Path], out: str | Path, metric: str = "train/success",
-                    labels: Sequence[str] | None = None, smooth: int = 1) -> dict[str, Any]:
+                    labels: Sequence[str] | None = None, smooth: int = 1,
+                    threshold: float | None = None) -> dict[str, Any]:
     """Plot ``metric`` (and ``<bonus>/distinct_states`` where logged) of several run directories;
-    see the module docstring. Returns ``{"path", "json", "series"}``."""
+    see the module docstring. With ``threshold``, also write ``frames_to.md``: frames per seed until
+    the metric first reaches it. Returns ``{"path", "json", "series"}`` (and ``"table"``)."""
     if labels is not None and len(labels) != len(run_dirs):
         raise ValueError(f"--labels: {len(labels)} labels for {len(run_dirs)} run directories")
     series = []
@@ -553,6 +598,8 @@ def learning_curves(run_dirs: Sequence[str | Path], out: str | Path, metric: str
         bonus, algo = c.get("bonus", "none"), c.get("algo", "?")
         base = labels[i] if labels else f"{bonus} ({algo})"
         panels = {"metric": seed_curves(rows, metric, smooth)}
+        if threshold is not None:
+            panels["frames_to"] = frames_to(rows, metric, threshold, smooth)
         if bonus != "none":
             panels["distinct"] = seed_curves(rows, f"{bonus}/distinct_states", smooth)
         series.append({"dir": str(d), "label": base, "bonus": bonus, "algo": algo, "env": c.get("env"), **panels})
@@ -595,8 +642,16 @@ def learning_curves(run_dirs: Sequence[str | Path], out: str | Path, metric: str
     tolist = lambda panel: {str(g): {k: v.tolist() for k, v in cur.items()} for g, cur in (panel or {}).items()}
     data = [{**{k: s[k] for k in ("dir", "label", "bonus", "algo", "env")}, "metric": tolist(s["metric"]),
              "distinct_states": tolist(s.get("distinct"))} for s in series]
-    (out / "curves.json").write_text(json.dumps({"metric": metric, "smooth": smooth, "runs": data}, indent=2))
-    return {"path": str(path), "json": str(out / "curves.json"), "series": series}
+    if threshold is not None:
+        for d, s in zip(data, series):
+            d["frames_to"] = {str(g): t for g, t in s["frames_to"].items()}
+    (out / "curves.json").write_text(json.dumps({"metric": metric, "smooth": smooth, "threshold": threshold,
+                                                 "runs": data}, indent=2))
+    res = {"path": str(path), "json": str(out / "curves.json"), "series": series}
+    if threshold is not None:
+        res["table"] = str(out / "frames_to.md")
+        (out / "frames_to.md").write_text(frames_to_markdown(series, metric, threshold, smooth))
+    return res
 
 
 # ----------------------------------------------------------------------------- CLI
@@ -623,6 +678,7 @@ def _curves_parser() -> argparse.ArgumentParser:
     p.add_argument("--metric", default="train/success")
     p.add_argument("--smooth", type=int, default=1, help="moving average over the last K logged values per seed")
     p.add_argument("--labels", nargs="+", help="one label per run directory (default: bonus (algo))")
+    p.add_argument("--threshold", type=float, help="also write frames_to.md: frames until the metric reaches this")
     return p
 
 
@@ -631,8 +687,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if argv and argv[0] == "curves":
             a = _curves_parser().parse_args(argv[1:])
-            res = learning_curves(a.run_dirs, a.out, a.metric, a.labels, max(1, a.smooth))
-            print(f"wrote {res['path']} and {res['json']}")
+            res = learning_curves(a.run_dirs, a.out, a.metric, a.labels, max(1, a.smooth), a.threshold)
+            print(f"wrote {res['path']} and {res['json']}" + (f" and {res['table']}" if "table" in res else ""))
             return 0
         a = _analyse_parser().parse_args(argv)
         res = analyse(a.run_dir, a.run, a.level, a.episodes, a.out, a.seed, a.attribute)
