@@ -139,10 +139,16 @@ def global_visit(table: dict[str, jax.Array], keys: jax.Array) -> tuple[dict[str
     first hash, tag = the second); returns the table, each key's count after this step's visits
     (visits of the same bucket in one step all count) and whether its bucket held another state."""
     bucket = bucket_of(keys, table["counts"].shape[0])
-    clash = (table["counts"][bucket] > 0) & (table["tags"][bucket] != keys[:, 1])
-    counts = table["counts"].at[bucket].add(1)
-    tags = table["tags"].at[bucket].set(keys[:, 1])
-    return {"counts": counts, "tags": tags}, counts[bucket], clash
+    old_c, old_t = table["counts"][bucket], table["tags"][bucket]
+    clash = (old_c > 0) & (old_t != keys[:, 1])
+    # both scatters take the old entries as inputs, so XLA reads them before updating the tables in
+    # place; when only `clash` used them, XLA fused the reads into a later consumer and copied both
+    # whole tables every step to keep the old values (a 2^22 table made training 3x slower)
+    same = jnp.sum(bucket[:, None] == bucket[None, :], 1)  # this step's visits of each key's bucket
+    n = old_c + same
+    counts = table["counts"].at[bucket].set(n)
+    tags = table["tags"].at[bucket].set(jnp.where(same > 0, keys[:, 1], old_t))
+    return {"counts": counts, "tags": tags}, n, clash
 
 
 # ------------------------------------------------------------------------- networks
