@@ -141,14 +141,13 @@ def global_visit(table: dict[str, jax.Array], keys: jax.Array) -> tuple[dict[str
     bucket = bucket_of(keys, table["counts"].shape[0])
     old_c, old_t = table["counts"][bucket], table["tags"][bucket]
     clash = (old_c > 0) & (old_t != keys[:, 1])
-    # both scatters take the old entries as inputs, so XLA reads them before updating the tables in
-    # place; when only `clash` used them, XLA fused the reads into a later consumer and copied both
-    # whole tables every step to keep the old values (a 2^22 table made training 3x slower)
-    same = jnp.sum(bucket[:, None] == bucket[None, :], 1)  # this step's visits of each key's bucket
-    n = old_c + same
-    counts = table["counts"].at[bucket].set(n)
-    tags = table["tags"].at[bucket].set(jnp.where(same > 0, keys[:, 1], old_t))
-    return {"counts": counts, "tags": tags}, n, clash
+    # both scatters take the old entries as inputs (`old_c >= 0` always holds, XLA cannot know it),
+    # so XLA reads them before updating the tables in place; when only `clash` used them, XLA fused
+    # the reads into a later consumer and copied both whole tables every step (3x slower at 2^22)
+    fresh = old_c >= 0
+    counts = table["counts"].at[bucket].add(fresh.astype(jnp.int32))
+    tags = table["tags"].at[bucket].set(jnp.where(fresh, keys[:, 1], old_t))
+    return {"counts": counts, "tags": tags}, counts[bucket], clash
 
 
 # ------------------------------------------------------------------------- networks
