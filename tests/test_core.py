@@ -228,3 +228,49 @@ def test_recurrent_minibatches_replay_rollout_sequences():
     out = trainer._forward(s.params, traj, traj["obs"])
     np.testing.assert_allclose(out.value, traj["value"], rtol=1e-5, atol=1e-6)
     assert np.asarray(traj["reset"])[1:].any()
+
+
+class _DenseBootstrap(Trainer):
+    """The reference: the network on every step's final observation."""
+
+    bootstrap_slots = None
+
+
+@pytest.mark.parametrize("algo", ["ppo", "ppo-lstm"])
+def test_parked_truncation_values_equal_a_network_pass_every_step(algo):
+    # max_steps 3, T 8: up to ceil(8 / 3) = 3 truncations per env in one rollout, the bound exactly
+    cfg = tiny(algo=algo, env_options={"max_steps": 3})
+    fast, dense = Trainer(cfg), _DenseBootstrap(cfg)
+    assert fast.bootstrap_slots == 3
+    hp1 = jax.tree_util.tree_map(lambda x: x[0], batch_hparams(cfg))
+    s = jax.tree_util.tree_map(lambda x: x[0], fast.init(run_keys(cfg), batch_hparams(cfg)))
+    roll_fast, roll_dense = jax.jit(fast._rollout), jax.jit(dense._rollout)
+    s, _ = roll_fast(s, hp1)  # the second rollout starts mid-episode: 3 truncations fit in it
+    _, a = roll_fast(s, hp1)
+    _, b = roll_dense(s, hp1)
+    trunc, term = np.asarray(a["truncated"]), np.asarray(a["terminated"])
+    assert trunc.sum(0).max() == 3
+    used = ~term  # after a termination the value is never read
+    np.testing.assert_allclose(np.asarray(a["next_value"])[used], np.asarray(b["next_value"])[used], rtol=1e-5, atol=1e-6)
+    assert np.array_equal(a["action"], b["action"])
+
+
+class _SeparateVtrace(Trainer):
+    """The reference: V-trace targets from their own forward pass before the loss."""
+
+    fused_vtrace = False
+
+
+@pytest.mark.parametrize("cell", ["none", "lstm"])
+def test_vtrace_from_the_loss_forward_equals_a_separate_targets_pass(cell):
+    cfg = tiny(algo="impala", cell=cell, num_epochs=1, num_minibatches=1, env_options={"max_steps": 5})
+    fused, ref = Trainer(cfg), _SeparateVtrace(cfg)
+    assert fused.fused_vtrace and not Trainer(tiny(algo="impala")).fused_vtrace  # TINY: 2 epochs
+    hp1 = jax.tree_util.tree_map(lambda x: x[0], batch_hparams(cfg))
+    s = jax.tree_util.tree_map(lambda x: x[0], fused.init(run_keys(cfg), batch_hparams(cfg)))
+    a, ma = jax.jit(fused.update_step)(s, hp1, jnp.int32(0))
+    b, mb = jax.jit(ref.update_step)(s, hp1, jnp.int32(0))
+    for x, y in zip(leaves(a.params), leaves(b.params)):
+        np.testing.assert_allclose(x, y, rtol=2e-5, atol=1e-6)
+    np.testing.assert_allclose(ma["loss/policy"], mb["loss/policy"], rtol=1e-4, atol=1e-6)
+    assert not _same(a.params, s.params)

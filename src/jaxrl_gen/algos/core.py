@@ -222,12 +222,29 @@ class Trainer:
         return jax.lax.map(lambda a: self._init(*a), (keys, hp))
 
     # ---------------------------------------------------------------- rollout
+    @property
+    def bootstrap_slots(self) -> int | None:
+        """Truncations one env can have in a rollout, ``ceil(T / max_steps)`` (an episode that
+        truncates lasts ``max_steps`` steps), or None where that bound is unknown or no saving.
+
+        With a bound, the value of a truncated episode's final observation is computed after the
+        rollout on at most ``N * slots`` observations, not by a second network pass every step
+        (elsewhere ``V(s_{t+1})`` is the next step's value)."""
+        try:
+            max_steps = int(self.env_params.max_steps)
+        except (AttributeError, TypeError, jax.errors.ConcretizationTypeError):
+            return None
+        slots = -(-self.cfg.num_steps // max(max_steps, 1))
+        return slots if slots < self.cfg.num_steps else None
+
     def _rollout(self, state: TrainState, hp: HParams):
         cfg, net = self.cfg, self.net
         keep_next = bool(self.algo.intrinsic)
+        slots = self.bootstrap_slots
+        n, rows = cfg.num_envs, jnp.arange(cfg.num_envs)
 
-        def step(carry, _):
-            s, key = carry
+        def step(carry, t):
+            s, key, buf = carry
             key, k_act, k_env = jax.random.split(key, 3)
             obs_in = self._prep_obs(s.obs_stats, s.obs)
             net_carry, out = net.apply(s.params, s.carry, obs_in, s.reset)
@@ -239,7 +256,17 @@ class Trainer:
             )
             done = term | trunc
             final_obs = info["final_obs"]
-            _, out_next = net.apply(s.params, net_carry, self._prep_obs(s.obs_stats, final_obs), jnp.zeros_like(done))
+            if slots is None:
+                _, out_next = net.apply(s.params, net_carry, self._prep_obs(s.obs_stats, final_obs), jnp.zeros_like(done))
+                extra = {"next_value": out_next.value}
+            else:
+                # park (t, final obs, carry) of each truncation in its env's next free slot
+                col = jnp.where(trunc, buf["count"], slots)
+                put = lambda b, x: b.at[rows, col].set(x, mode="drop")
+                buf = {"t": put(buf["t"], t), "obs": put(buf["obs"], final_obs),
+                       "carry": jax.tree_util.tree_map(put, buf["carry"], net_carry),
+                       "count": buf["count"] + trunc.astype(jnp.int32)}
+                extra = {}
             obs_stats = s.obs_stats.update(obs.astype(jnp.float32)) if cfg.obs_norm else s.obs_stats
             # baselines-style reward scaling: running std of the discounted return
             ret_acc = s.ret_acc * hp.gamma + reward
@@ -250,9 +277,9 @@ class Trainer:
             for m in self.algo.intrinsic:
                 episodic[m.name], feats[m.name] = m.on_step(s.intr[m.name], s.episodic[m.name], tr)
             rec = dict(
-                obs=obs_in, action=action, logp=logp, value=out.value, next_value=out_next.value,
+                obs=obs_in, action=action, logp=logp, value=out.value,
                 reward=r_train, ext_reward=reward, terminated=term, truncated=trunc, done=done,
-                reset=s.reset, episode=info["episode"], intrinsic=feats,
+                reset=s.reset, episode=info["episode"], intrinsic=feats, **extra,
             )
             if keep_next:
                 rec["next_obs"] = final_obs
@@ -261,12 +288,33 @@ class Trainer:
                 env_state=env_state, obs=obs, carry=net_carry, reset=done, episodic=episodic,
                 obs_stats=obs_stats, ret_stats=ret_stats, ret_acc=jnp.where(done, 0.0, ret_acc),
             )
-            return (s, key), rec
+            return (s, key, buf), rec
 
         carry0 = state.carry
-        (state, key), traj = jax.lax.scan(step, (state, state.key), None, length=cfg.num_steps)
+        buf = None
+        if slots is not None:
+            grow = lambda x: jnp.zeros((n, slots) + x.shape[1:], x.dtype)
+            buf = {"t": jnp.full((n, slots), cfg.num_steps, jnp.int32), "obs": grow(state.obs),
+                   "carry": jax.tree_util.tree_map(grow, state.carry), "count": jnp.zeros(n, jnp.int32)}
+        (state, key, buf), traj = jax.lax.scan(step, (state, state.key, buf), jnp.arange(cfg.num_steps))
+        if slots is not None:
+            traj["next_value"] = self._next_values(state, traj["value"], buf)
         traj["carry0"] = carry0
         return state.replace(key=key), traj
+
+    def _next_values(self, state: TrainState, values: jax.Array, buf: dict[str, Any]) -> jax.Array:
+        """``V(s_{t+1})`` for every step ``[T, N]``: the next step's value, the value after the
+        rollout for the last step, and the parked final observations' values where an episode
+        truncated (where one terminated the entry is never used)."""
+        net, n, slots = self.net, self.cfg.num_envs, buf["t"].shape[1]
+        no_reset = jnp.zeros(n, bool)
+        _, last = net.apply(state.params, state.carry, self._prep_obs(state.obs_stats, state.obs), no_reset)
+        flat = lambda x: x.reshape((n * slots,) + x.shape[2:])
+        _, parked = net.apply(state.params, jax.tree_util.tree_map(flat, buf["carry"]),
+                              self._prep_obs(state.obs_stats, flat(buf["obs"])), jnp.zeros(n * slots, bool))
+        nxt = jnp.concatenate([values[1:], last.value[None]], 0)
+        cols = jnp.broadcast_to(jnp.arange(n)[:, None], (n, slots))
+        return nxt.at[buf["t"], cols].set(parked.value.reshape(n, slots), mode="drop")
 
     # ---------------------------------------------------------------- losses
     def _forward(self, params, batch, obs):
@@ -286,7 +334,14 @@ class Trainer:
         params = {**frozen_p, **train_p}
         k_tr, k_terms = jax.random.split(key)
         obs = self.transform(k_tr, batch["obs"])
-        out = self._forward(params, batch, obs)
+        if self.fused_vtrace:
+            out = self._forward_rollout(params, batch, obs)
+            adv, ret = self._vtrace_targets(out, batch, hp)
+            if cfg.norm_adv:
+                adv = (adv - adv.mean()) / (adv.std() + 1e-5)
+            batch = {**batch, "adv": adv, "ret": ret}
+        else:
+            out = self._forward(params, batch, obs)
         dist = self.net.dist(out.dist_params)
         logp = dist.log_prob(batch["action"])
         entropy = dist.entropy().mean()
@@ -326,26 +381,41 @@ class Trainer:
         return total, metrics
 
     # ---------------------------------------------------------------- update
+    def _forward_rollout(self, params, traj, obs):
+        """Network outputs on a whole rollout ``[T, N]`` in rollout order."""
+        if self.net.recurrent:
+            return self._forward(params, traj, obs)
+        t, n = traj["done"].shape
+        flat = {"reset": traj["reset"].reshape(t * n)}
+        out = self._forward(params, flat, obs.reshape((t * n,) + obs.shape[2:]))
+        return jax.tree_util.tree_map(lambda x: x.reshape((t, n) + x.shape[1:]), out)
+
     def _targets(self, params, traj, hp):
         """Advantages and value targets for the whole rollout ``[T, N]``."""
         if self.cfg.advantage == "gae":
             return gae(traj["reward"], traj["value"], traj["next_value"], traj["terminated"], traj["done"],
                        hp.gamma, hp.gae_lambda)
-        # V-trace with the current policy as target and the acting policy as behaviour
-        if self.net.recurrent:
-            out = self._forward(params, traj, traj["obs"])
-        else:
-            t, n = traj["done"].shape
-            flat = {"reset": traj["reset"].reshape(t * n)}
-            out = self._forward(params, flat, traj["obs"].reshape((t * n,) + traj["obs"].shape[2:]))
-            out = jax.tree_util.tree_map(lambda x: x.reshape((t, n) + x.shape[1:]), out)
-        logp = self.net.dist(out.dist_params).log_prob(traj["action"])
+        return self._vtrace_targets(self._forward_rollout(params, traj, traj["obs"]), traj, hp)
+
+    def _vtrace_targets(self, out, traj, hp):
+        """V-trace with the policy of ``out`` (outputs on the rollout) as target and the acting
+        policy as behaviour."""
+        logp = self.net.dist(sg(out.dist_params)).log_prob(traj["action"])
         values = sg(out.value)
         nxt = jnp.concatenate([values[1:], traj["next_value"][-1:]], 0)
         nxt = jnp.where(traj["done"], traj["next_value"], nxt)
         vs, pg_adv = vtrace(traj["reward"], values, nxt, traj["terminated"], traj["done"],
-                            sg(logp) - traj["logp"], hp.gamma, hp.gae_lambda)
+                            logp - traj["logp"], hp.gamma, hp.gae_lambda)
         return pg_adv, vs
+
+    @property
+    def fused_vtrace(self) -> bool:
+        """V-trace from the loss's own forward pass (as IMPALA's learner does) instead of a
+        separate one: exact when the update is one pass over the whole rollout with one joint loss,
+        no augmentation and no extra loss terms, as in the thesis's IMPALA setup."""
+        c = self.cfg
+        return (c.advantage == "vtrace" and c.num_epochs == 1 and c.num_minibatches == 1 and not c.separate_value
+                and c.obs_transform == "none" and not self.algo.loss_terms)
 
     def _minibatches(self, key, batch):
         """Shuffle and split into ``num_minibatches``: over samples, or over envs if recurrent."""
@@ -376,15 +446,19 @@ class Trainer:
         def epoch(carry, k):
             params, opt_state, terms = carry
             k_perm, k_mb = jax.random.split(k)
-            adv, ret = fixed if fixed is not None else self._targets(params, traj, hp)
-            if self.cfg.norm_adv:
-                adv = (adv - adv.mean()) / (adv.std() + 1e-5)
             batch = {k2: traj[k2] for k2 in ("obs", "action", "logp", "value", "reset", "done", "carry0")}
-            batch.update(adv=sg(adv), ret=sg(ret))
             for name in ("raw_obs", "next_obs"):
                 if name in traj:
                     batch[name] = traj[name]
-            mbs = self._minibatches(k_perm, batch)
+            if self.fused_vtrace:  # one minibatch in rollout order; targets come inside the loss
+                batch.update({k2: traj[k2] for k2 in ("reward", "terminated", "next_value")})
+                mbs = jax.tree_util.tree_map(lambda x: x[None], batch)
+            else:
+                adv, ret = fixed if fixed is not None else self._targets(params, traj, hp)
+                if self.cfg.norm_adv:
+                    adv = (adv - adv.mean()) / (adv.std() + 1e-5)
+                batch.update(adv=sg(adv), ret=sg(ret))
+                mbs = self._minibatches(k_perm, batch)
 
             def mb_step(carry, x):
                 params, opt_state, terms = carry
