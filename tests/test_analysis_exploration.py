@@ -145,3 +145,17 @@ def test_frames_to_threshold_per_seed_on_known_rows():
     assert t2["frames"] == {0: 300, 1: None, 2: 100}
     (t3,) = A.frames_to(rows, "m", 0.8, smooth=2).values()
     assert t3["frames"] == {0: 400, 1: None, 2: 100}
+
+
+def test_rolling_mean_over_the_last_episodes_weights_logs_by_their_episode_counts():
+    # run 0: one lucky episode first (success 1 of 1), then 0 of 4, then 4 of 4
+    rows = [{"env_steps": 100 * (i + 1), "run": 0, "m": v, "train/episodes": n}
+            for i, (v, n) in enumerate([(1.0, 1), (0.0, 4), (float("nan"), 0), (1.0, 4)])]
+    (runs,) = A.per_seed(rows, "m", episodes=5).values()
+    xs, vals = runs[0]
+    # no point before 5 episodes; at 200: (1 + 0) / 5; at 400: the logs at 200 and 400 hold 8 >= 5 -> 4 / 8
+    assert xs.tolist() == [200, 400] and np.allclose(vals, [0.2, 0.5])
+    (t,) = A.frames_to(rows, "m", 0.9).values()
+    assert t["frames"] == {0: 100}  # per-log values count the lucky episode as solved
+    (t5,) = A.frames_to(rows, "m", 0.9, episodes=5).values()
+    assert t5["frames"] == {0: None} and t5["final"] == {0: 0.5}

@@ -48,7 +48,8 @@ run, mean +- std over the seeds that logged a value there (updates where no epis
 none), one line per directory labelled ``bonus (algo)`` from its config;
 and, where the runs log it, a second panel with the distinct states per episode
 (``<bonus>/distinct_states``, Fig. 5.5). ``--smooth K`` averages each seed over its last ``K``
-logged points first. A directory literally named ``curves`` must be passed as ``./curves``.
+logged points first; ``--episodes E`` instead takes the thesis's rolling mean over each seed's last
+``E`` finished episodes (logs weighted by ``train/episodes``, no point before the first ``E``). A directory literally named ``curves`` must be passed as ``./curves``.
 
 :func:`analyse` and :func:`learning_curves` are the same as functions; ``analyse`` returns the
 recorded arrays (``[T, E]`` per step, ``[E]`` per episode) with the tables.
@@ -513,32 +514,49 @@ def _metrics(path: Path) -> list[dict[str, Any]]:
     return read_metrics(path)
 
 
-def per_seed(rows: list[dict[str, Any]], key: str, smooth: int = 1) -> dict[Any, dict[Any, tuple[np.ndarray, np.ndarray]]]:
+def per_seed(rows: list[dict[str, Any]], key: str, smooth: int = 1,
+             episodes: int = 0) -> dict[Any, dict[Any, tuple[np.ndarray, np.ndarray]]]:
     """``{setting: {run: (env_steps, values)}}``: metric ``key`` of each run (seed), sorted by
-    ``env_steps`` and smoothed over its last ``smooth`` logged values."""
-    by: dict[Any, dict[Any, list[tuple[int, float]]]] = {}
+    ``env_steps`` and smoothed over its last ``smooth`` logged values; or, with ``episodes`` E > 0,
+    the thesis's rolling mean over the last E finished episodes (each logged value is a mean over
+    ``train/episodes`` episodes; whole logs are taken until they hold E, and points before the
+    first E episodes are dropped, so a few lucky early episodes do not count as a solved task)."""
+    by: dict[Any, dict[Any, list[tuple[int, float, float]]]] = {}
     for r in rows:
         v = r.get(key)
         if v is not None and not (isinstance(v, float) and math.isnan(v)):
-            by.setdefault(r.get("setting", 0), {}).setdefault(r.get("run", 0), []).append((r["env_steps"], v))
+            n = float(r.get("train/episodes") or 0.0) if episodes > 0 else 1.0
+            if n > 0:
+                by.setdefault(r.get("setting", 0), {}).setdefault(r.get("run", 0), []).append((r["env_steps"], v, n))
     out: dict[Any, dict[Any, tuple[np.ndarray, np.ndarray]]] = {}
     for g, runs in by.items():
         for run, pts in runs.items():
             pts.sort()
-            vals = np.array([v for _, v in pts], np.float64)
-            if smooth > 1:
+            xs = np.array([x for x, _, _ in pts])
+            vals = np.array([v for _, v, _ in pts], np.float64)
+            if episodes > 0:
+                n = np.array([c for _, _, c in pts], np.float64)
+                cn, cv = np.concatenate([[0.0], np.cumsum(n)]), np.concatenate([[0.0], np.cumsum(n * vals)])
+                # lo[i]: the latest start whose logs up to i hold >= E episodes (-1: not yet E)
+                lo = np.searchsorted(cn, cn[1:] - episodes, side="right") - 1
+                ok = lo >= 0
+                lo = np.maximum(lo, 0)
+                vals = ((cv[1:] - cv[lo]) / (cn[1:] - cn[lo]))[ok]
+                xs = xs[ok]
+            elif smooth > 1:
                 c = np.concatenate([[0.0], np.cumsum(vals)])
                 lo = np.maximum(np.arange(len(vals)) + 1 - smooth, 0)
                 vals = (c[1:] - c[lo]) / (np.arange(len(vals)) + 1 - lo)
-            out.setdefault(g, {})[run] = (np.array([x for x, _ in pts]), vals)
+            if len(xs):
+                out.setdefault(g, {})[run] = (xs, vals)
     return out
 
 
-def seed_curves(rows: list[dict[str, Any]], key: str, smooth: int = 1) -> dict[Any, dict[str, np.ndarray]]:
+def seed_curves(rows: list[dict[str, Any]], key: str, smooth: int = 1, episodes: int = 0) -> dict[Any, dict[str, np.ndarray]]:
     """``{setting: {x, mean, std, n}}``: metric ``key`` against ``env_steps``, each run (seed)
-    smoothed over its last ``smooth`` logged values, then mean and std over the runs at each x."""
+    smoothed as in :func:`per_seed`, then mean and std over the runs at each x."""
     out = {}
-    for g, runs in per_seed(rows, key, smooth).items():
+    for g, runs in per_seed(rows, key, smooth, episodes).items():
         at: dict[int, list[float]] = {}
         for xs, vals in runs.values():
             for x, v in zip(xs.tolist(), vals):
@@ -549,11 +567,12 @@ def seed_curves(rows: list[dict[str, Any]], key: str, smooth: int = 1) -> dict[A
     return out
 
 
-def frames_to(rows: list[dict[str, Any]], key: str, threshold: float, smooth: int = 1) -> dict[Any, dict[str, Any]]:
+def frames_to(rows: list[dict[str, Any]], key: str, threshold: float, smooth: int = 1,
+              episodes: int = 0) -> dict[Any, dict[str, Any]]:
     """``{setting: {runs, reached, frames, final}}``: per run (seed), the first ``env_steps`` at
     which the smoothed metric is >= ``threshold`` (None if never), and its last smoothed value."""
     out = {}
-    for g, runs in per_seed(rows, key, smooth).items():
+    for g, runs in per_seed(rows, key, smooth, episodes).items():
         frames, final = {}, {}
         for run, (xs, vals) in sorted(runs.items()):
             hit = np.nonzero(vals >= threshold)[0]
@@ -564,9 +583,16 @@ def frames_to(rows: list[dict[str, Any]], key: str, threshold: float, smooth: in
     return out
 
 
-def frames_to_markdown(series: list[dict[str, Any]], metric: str, threshold: float, smooth: int) -> str:
+def _smoothing(smooth: int, episodes: int) -> str:
+    if episodes > 0:
+        return f"each seed's rolling mean over its last {episodes} episodes"
+    return f"each seed smoothed over {smooth} logs"
+
+
+def frames_to_markdown(series: list[dict[str, Any]], metric: str, threshold: float, smooth: int,
+                       episodes: int = 0) -> str:
     """A table of :func:`frames_to` per run directory (and setting)."""
-    lines = [f"Frames per run until `{metric}` (each seed smoothed over {smooth} logs) first reaches "
+    lines = [f"Frames per run until `{metric}` ({_smoothing(smooth, episodes)}) first reaches "
              f"{threshold:g}; mean over the seeds that reached it.", "",
              "| run | env | seeds reached | frames to threshold (mean) | per seed | final value (mean ± std) |",
              "|---|---|---|---:|---|---|"]
@@ -584,7 +610,7 @@ def frames_to_markdown(series: list[dict[str, Any]], metric: str, threshold: flo
 
 def learning_curves(run_dirs: Sequence[str | Path], out: str | Path, metric: str = "train/success",
                     labels: Sequence[str] | None = None, smooth: int = 1,
-                    threshold: float | None = None) -> dict[str, Any]:
+                    threshold: float | None = None, episodes: int = 0) -> dict[str, Any]:
     """Plot ``metric`` (and ``<bonus>/distinct_states`` where logged) of several run directories;
     see the module docstring. With ``threshold``, also write ``frames_to.md``: frames per seed until
     the metric first reaches it. Returns ``{"path", "json", "series"}`` (and ``"table"``)."""
@@ -597,11 +623,11 @@ def learning_curves(run_dirs: Sequence[str | Path], out: str | Path, metric: str
         rows = _metrics(d)
         bonus, algo = c.get("bonus", "none"), c.get("algo", "?")
         base = labels[i] if labels else f"{bonus} ({algo})"
-        panels = {"metric": seed_curves(rows, metric, smooth)}
+        panels = {"metric": seed_curves(rows, metric, smooth, episodes)}
         if threshold is not None:
-            panels["frames_to"] = frames_to(rows, metric, threshold, smooth)
+            panels["frames_to"] = frames_to(rows, metric, threshold, smooth, episodes)
         if bonus != "none":
-            panels["distinct"] = seed_curves(rows, f"{bonus}/distinct_states", smooth)
+            panels["distinct"] = seed_curves(rows, f"{bonus}/distinct_states", smooth, episodes)
         series.append({"dir": str(d), "label": base, "bonus": bonus, "algo": algo, "env": c.get("env"), **panels})
     seen_labels = [s["label"] for s in series]
     for s in series:  # the same method twice: tell the directories apart
@@ -632,7 +658,7 @@ def learning_curves(run_dirs: Sequence[str | Path], out: str | Path, metric: str
         ax.grid(alpha=0.3)
         ax.legend(fontsize=8)
     fig.suptitle(f"{', '.join(envs)}: mean ± std over seeds (n = {'/'.join(map(str, seeds))})"
-                 + (f", each seed smoothed over {smooth} logs" if smooth > 1 else ""), fontsize=10)
+                 + (f", {_smoothing(smooth, episodes)}" if smooth > 1 or episodes > 0 else ""), fontsize=10)
     fig.tight_layout(rect=(0, 0, 1, 0.95))
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -645,12 +671,13 @@ def learning_curves(run_dirs: Sequence[str | Path], out: str | Path, metric: str
     if threshold is not None:
         for d, s in zip(data, series):
             d["frames_to"] = {str(g): t for g, t in s["frames_to"].items()}
-    (out / "curves.json").write_text(json.dumps({"metric": metric, "smooth": smooth, "threshold": threshold,
+    (out / "curves.json").write_text(json.dumps({"metric": metric, "smooth": smooth, "episodes": episodes,
+                                                 "threshold": threshold,
                                                  "runs": data}, indent=2))
     res = {"path": str(path), "json": str(out / "curves.json"), "series": series}
     if threshold is not None:
         res["table"] = str(out / "frames_to.md")
-        (out / "frames_to.md").write_text(frames_to_markdown(series, metric, threshold, smooth))
+        (out / "frames_to.md").write_text(frames_to_markdown(series, metric, threshold, smooth, episodes))
     return res
 
 
@@ -677,6 +704,9 @@ def _curves_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default=".", help="output directory for curves.png / curves.json")
     p.add_argument("--metric", default="train/success")
     p.add_argument("--smooth", type=int, default=1, help="moving average over the last K logged values per seed")
+    p.add_argument("--episodes", type=int, default=0,
+                   help="instead of --smooth: rolling mean over each seed's last E finished episodes (the "
+                        "thesis uses 100), weighting each log by its train/episodes; earlier points are dropped")
     p.add_argument("--labels", nargs="+", help="one label per run directory (default: bonus (algo))")
     p.add_argument("--threshold", type=float, help="also write frames_to.md: frames until the metric reaches this")
     return p
@@ -687,7 +717,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if argv and argv[0] == "curves":
             a = _curves_parser().parse_args(argv[1:])
-            res = learning_curves(a.run_dirs, a.out, a.metric, a.labels, max(1, a.smooth), a.threshold)
+            res = learning_curves(a.run_dirs, a.out, a.metric, a.labels, max(1, a.smooth), a.threshold,
+                                  max(0, a.episodes))
             print(f"wrote {res['path']} and {res['json']}" + (f" and {res['table']}" if "table" in res else ""))
             return 0
         a = _analyse_parser().parse_args(argv)
