@@ -153,8 +153,9 @@ def test_rolling_mean_over_the_last_episodes_weights_logs_by_their_episode_count
             for i, (v, n) in enumerate([(1.0, 1), (0.0, 4), (float("nan"), 0), (1.0, 4)])]
     (runs,) = A.per_seed(rows, "m", episodes=5).values()
     xs, vals = runs[0]
-    # no point before 5 episodes; at 200: (1 + 0) / 5; at 400: the logs at 200 and 400 hold 8 >= 5 -> 4 / 8
-    assert xs.tolist() == [200, 400] and np.allclose(vals, [0.2, 0.5])
+    # no point before 5 episodes; at 200: (1 + 0) / 5; at 300 (no episode ended) the same;
+    # at 400: the logs at 200..400 hold 8 >= 5 -> 4 / 8
+    assert xs.tolist() == [200, 300, 400] and np.allclose(vals, [0.2, 0.2, 0.5])
     (t,) = A.frames_to(rows, "m", 0.9).values()
     assert t["frames"] == {0: 100}  # per-log values count the lucky episode as solved
     (t5,) = A.frames_to(rows, "m", 0.9, episodes=5).values()

@@ -519,15 +519,22 @@ def per_seed(rows: list[dict[str, Any]], key: str, smooth: int = 1,
     """``{setting: {run: (env_steps, values)}}``: metric ``key`` of each run (seed), sorted by
     ``env_steps`` and smoothed over its last ``smooth`` logged values; or, with ``episodes`` E > 0,
     the thesis's rolling mean over the last E finished episodes (each logged value is a mean over
-    ``train/episodes`` episodes; whole logs are taken until they hold E, and points before the
-    first E episodes are dropped, so a few lucky early episodes do not count as a solved task)."""
+    ``train/episodes`` episodes; whole logs are taken until they hold E, a log without episodes
+    repeats the last mean, and points before the first E episodes are dropped, so a few lucky early
+    episodes do not count as a solved task)."""
     by: dict[Any, dict[Any, list[tuple[int, float, float]]]] = {}
     for r in rows:
         v = r.get(key)
-        if v is not None and not (isinstance(v, float) and math.isnan(v)):
-            n = float(r.get("train/episodes") or 0.0) if episodes > 0 else 1.0
-            if n > 0:
-                by.setdefault(r.get("setting", 0), {}).setdefault(r.get("run", 0), []).append((r["env_steps"], v, n))
+        logged = v is not None and not (isinstance(v, float) and math.isnan(v))
+        if episodes > 0 and key in r and "train/episodes" in r:
+            # a log without finished episodes keeps the rolling mean where it was
+            n = float(r["train/episodes"] or 0.0) if logged else 0.0
+            v = v if n > 0 else 0.0
+        elif logged:
+            n = 1.0
+        else:
+            continue
+        by.setdefault(r.get("setting", 0), {}).setdefault(r.get("run", 0), []).append((r["env_steps"], v, n))
     out: dict[Any, dict[Any, tuple[np.ndarray, np.ndarray]]] = {}
     for g, runs in by.items():
         for run, pts in runs.items():
@@ -539,9 +546,8 @@ def per_seed(rows: list[dict[str, Any]], key: str, smooth: int = 1,
                 cn, cv = np.concatenate([[0.0], np.cumsum(n)]), np.concatenate([[0.0], np.cumsum(n * vals)])
                 # lo[i]: the latest start whose logs up to i hold >= E episodes (-1: not yet E)
                 lo = np.searchsorted(cn, cn[1:] - episodes, side="right") - 1
-                ok = lo >= 0
-                lo = np.maximum(lo, 0)
-                vals = ((cv[1:] - cv[lo]) / (cn[1:] - cn[lo]))[ok]
+                ok = np.nonzero(lo >= 0)[0]
+                vals = (cv[ok + 1] - cv[lo[ok]]) / (cn[ok + 1] - cn[lo[ok]])
                 xs = xs[ok]
             elif smooth > 1:
                 c = np.concatenate([[0.0], np.cumsum(vals)])
