@@ -337,9 +337,7 @@ class Trainer:
         if self.fused_vtrace:
             out = self._forward_rollout(params, batch, obs)
             adv, ret = self._vtrace_targets(out, batch, hp)
-            if cfg.norm_adv:
-                adv = (adv - adv.mean()) / (adv.std() + 1e-5)
-            batch = {**batch, "adv": adv, "ret": ret}
+            batch = {**batch, "adv": self._norm_adv(adv), "ret": ret}
         else:
             out = self._forward(params, batch, obs)
         dist = self.net.dist(out.dist_params)
@@ -408,6 +406,10 @@ class Trainer:
                             logp - traj["logp"], hp.gamma, hp.gae_lambda)
         return pg_adv, vs
 
+    def _norm_adv(self, adv: jax.Array) -> jax.Array:
+        """Advantages normalised over the batch they are computed on, where ``norm_adv`` is set."""
+        return (adv - adv.mean()) / (adv.std() + 1e-5) if self.cfg.norm_adv else adv
+
     @property
     def fused_vtrace(self) -> bool:
         """V-trace from the loss's own forward pass (as IMPALA's learner does) instead of a
@@ -455,9 +457,7 @@ class Trainer:
                 mbs = jax.tree_util.tree_map(lambda x: x[None], batch)
             else:
                 adv, ret = fixed if fixed is not None else self._targets(params, traj, hp)
-                if self.cfg.norm_adv:
-                    adv = (adv - adv.mean()) / (adv.std() + 1e-5)
-                batch.update(adv=sg(adv), ret=sg(ret))
+                batch.update(adv=sg(self._norm_adv(adv)), ret=sg(ret))
                 mbs = self._minibatches(k_perm, batch)
 
             def mb_step(carry, x):
