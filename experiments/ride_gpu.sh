@@ -2,9 +2,11 @@
 # The RIDE chapter's GPU pass (one lease): short learning runs of several methods on one task (the
 # seeds of a method side by side in one program), each capped by SECONDS (SIGTERM: the run finishes its
 # chunk, writes metrics and a checkpoint, exits); with BENCH=1 first the explore bench (where the time
-# of the thesis's RIDE setup goes). Run directories come back as $OUT/ride_runs.tgz.
+# of the thesis's RIDE setup goes); with PARALLEL=1 the methods run at the same time as separate
+# processes sharing the GPU (each one's memory grows on demand), which fills a GPU that one small
+# program leaves idle between kernels. Run directories come back as $OUT/ride_runs.tgz.
 # Usage on the device: bash experiments/ride_gpu.sh [SECONDS] [CONFIG] [METHOD...]
-#   defaults: 150 s, experiments/ride/ppo-MultiRoom-N7-S4.toml, ride none
+#   defaults: 150 s, experiments/ride/ppo-MultiRoom-N7-S4.toml, ride none; extra run flags in RUN_ARGS
 set -uo pipefail
 cap=${1:-150}; config=${2:-experiments/ride/ppo-MultiRoom-N7-S4.toml}; shift $(( $# < 2 ? $# : 2 ))
 methods=${*:-ride none}
@@ -17,9 +19,24 @@ if [ "${BENCH:-0}" = 1 ]; then
     --explore-num-envs 32 256 --train-updates 3 --json "$OUT/bench_explore.json" 2>&1 | tee "$OUT/bench_explore.log"
 fi
 task=$(basename "$config" .toml)
-for b in $methods; do
-  echo "=== $task +$b, 3 seeds, ${cap}s $(date +%T)" | tee -a "$OUT/ride_runs.log"
-  timeout -s TERM -k 60 "$cap" python3 -m jaxrl_gen.run --config "$config" \
-    --bonus "$b" --num-seeds 3 --out "runs/gpu-$task-$b" --no-progress 2>&1 | tail -4 | tee -a "$OUT/ride_runs.log"
+run_one() {
+  timeout -s TERM -k 60 "$cap" python3 -m jaxrl_gen.run --config "$config" --bonus "$1" --num-seeds 3 \
+    --out "runs/gpu-$task-$1" --no-progress ${RUN_ARGS:-} > "$OUT/run_$task-$1.log" 2>&1
+  echo "=== $task +$1 done $(date +%T): $(tail -2 "$OUT/run_$task-$1.log" | tr '\n' ' ')" | tee -a "$OUT/ride_runs.log"
+}
+if [ "${PARALLEL:-0}" = 1 ]; then
+  export XLA_PYTHON_CLIENT_PREALLOCATE=false
+  echo "=== $task, methods $methods side by side, 3 seeds each, ${cap}s $(date +%T)" | tee -a "$OUT/ride_runs.log"
+  for b in $methods; do run_one "$b" & done
+  ( while sleep 20; do nvidia-smi --query-gpu=utilization.gpu,memory.used --format=csv,noheader; done ) > "$OUT/gpu_util.log" 2>&1 &
+  mon=$!
+  wait $(jobs -p | grep -v "^$mon$")
+  kill $mon 2>/dev/null
   tar czf "$OUT/ride_runs.tgz" --exclude=checkpoint runs/
-done
+else
+  for b in $methods; do
+    echo "=== $task +$b, 3 seeds, ${cap}s $(date +%T)" | tee -a "$OUT/ride_runs.log"
+    run_one "$b"
+    tar czf "$OUT/ride_runs.tgz" --exclude=checkpoint runs/
+  done
+fi

@@ -13,9 +13,9 @@ from jaxrl_gen.algos.exploration import ACTION_NAMES
 from jaxrl_gen.analysis import exploration as A
 from jaxrl_gen.run import main as run_main
 
-# level 31 of MultiRoom-N2-S4: a near-random policy reaches its goal within the 40 steps in about
-# one episode in ten, so some episodes end early and leave masked steps behind
-LEVEL, EPISODES = 31, 32
+# level 2 of MultiRoom-N2-S4: the goal is two cells from the start, so a near-random policy reaches
+# it within the 40 steps in some episodes, which end early and leave masked steps behind
+LEVEL, EPISODES = 2, 32
 
 
 def _train(out):

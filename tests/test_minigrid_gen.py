@@ -62,21 +62,39 @@ def test_multiroom_room_chains_are_complete_for_the_big_layouts():
     assert (top[..., 0] + size[..., 0] <= 25).all() and (top[..., 1] + size[..., 1] < 25).all()
 
 
-def test_keycorridor_statistics_match_farama():
-    """Door counts and path lengths over 300 seeds agree with Farama within 4 standard errors."""
+def test_multiroom_layouts_do_not_depend_on_the_sampler_speed_settings():
+    """Lanes and tries per iteration change how the rejection loop runs, never the layout."""
+    from jaxrl_gen.envs.minigrid.multiroom import room_chain
+
+    keys = jax.random.split(jax.random.PRNGKey(3), 24)
+    outs = [jax.device_get(jax.jit(jax.vmap(lambda k: room_chain(k, 10, 10, 25, 25, lanes, per)))(keys))
+            for lanes, per in [(8, 1), (64, 8), (16, 2)]]
+    for o in outs[1:]:
+        for f in ("top", "size", "entry", "count"):
+            assert np.array_equal(o[f], outs[0][f]), f
+    assert (outs[0]["count"] == 10).all()
+    assert outs[1]["iters"].mean() < outs[0]["iters"].mean() / 4  # fewer serial iterations
+    with pytest.raises(ValueError, match="divide 8"):
+        room_chain(keys[0], 4, 5, 25, 25, 8, 3)
+
+
+@pytest.mark.parametrize("name,keys", [("KeyCorridorS3R3", ("doors", "path_length", "walls")),
+                                       ("MultiRoom-N7-S8", ("walls", "empty", "path_length"))])
+def test_level_statistics_match_farama(name, keys):
+    """Level statistics over 300 seeds agree with Farama's generator within 4 standard errors."""
     pytest.importorskip("minigrid")
     from jaxrl_gen.envs.minigrid.farama import grid_codes, make_farama, target_code
 
     n = 300
-    _, _, _, st = _levels("KeyCorridorS3R3", n)
+    _, _, _, st = _levels(name, n)
     ours = [level_stats(st.grid[i], tuple(st.pos[i]), int(st.target[i])) for i in range(n)]
-    f = make_farama("KeyCorridorS3R3")
+    f = make_farama(name)
     ref = []
     for seed in range(n):
         f.reset(seed=seed)
         u = f.unwrapped
         ref.append(level_stats(grid_codes(u), tuple(int(v) for v in u.agent_pos), target_code(u)))
-    for k in ("doors", "path_length", "walls"):
+    for k in keys:
         a, b = np.array([o[k] for o in ours], float), np.array([o[k] for o in ref], float)
         se = np.sqrt(a.var() / n + b.var() / n)
         assert abs(a.mean() - b.mean()) < 4 * se + 1e-9, (k, a.mean(), b.mean())

@@ -31,22 +31,33 @@ def _hash(x: jax.Array) -> jax.Array:
     return x ^ (x >> 16)
 
 
-def room_chain(key: jax.Array, num_rooms: int, max_size: int, width: int, height: int, lanes: int = 8) -> dict[str, jax.Array]:
+def room_chain(key: jax.Array, num_rooms: int, max_size: int, width: int, height: int, lanes: int = 8,
+               tries_per_iter: int = 1) -> dict[str, jax.Array]:
     """Rooms ``top [N, 2]``, ``size [N, 2]``, ``entry [N, 2]`` (door into room r) and their count.
 
-    MiniGrid grows chain attempts one after another until one reaches ``num_rooms`` rooms. Here
-    ``lanes`` attempts run side by side: attempt number ``m`` of lane ``p`` has global index
-    ``m * lanes + p``, and the result is the successful attempt of lowest global index, taken only
-    once every attempt before it has failed. The attempts are i.i.d., so that is exactly the first
-    success of the sequential loop (in distribution), whatever the lanes' speeds. Rooms are packed
+    MiniGrid grows chain attempts one after another until one reaches ``num_rooms`` rooms; an
+    attempt ends when its first room falls outside the grid or a later room fails all 8 of its
+    tries. Here ``lanes`` attempts run side by side: attempt number ``m`` of lane ``p`` has global
+    index ``g = m * lanes + p``, and the result is the successful attempt of lowest ``g``, taken only
+    once every attempt before it has failed. The random numbers of try ``j`` of room ``k`` of
+    attempt ``g`` are a hash of ``(seed, g, k, j)``, so the layout is the same whatever ``lanes``
+    and ``tries_per_iter`` (how many of a room's 8 tries one loop iteration evaluates side by side:
+    1 does the least work, 8 the fewest iterations, which is what a GPU's serial loop pays for);
+    both are speed settings only (unless ``MAX_ITERS`` is reached). The attempts are i.i.d., so
+    this is the first success of MiniGrid's sequential loop in distribution. Rooms are packed
     ``tx | ty << 5 | sx << 10 | sy << 15 | entry_wall << 20`` and doors ``x | y << 5``.
     """
-    n, P = num_rooms, lanes
+    if 8 % tries_per_iter:
+        raise ValueError(f"tries_per_iter must divide 8 (one of 1, 2, 4, 8), got {tries_per_iter}")
+    n, P, J = num_rooms, lanes, tries_per_iter
     seed = jax.random.bits(key, (), jnp.uint32)
     lane = jnp.arange(P, dtype=jnp.int32)
     big = jnp.int32(2**30)
     slots = jnp.arange(n, dtype=jnp.int32)[None, :]
     f5 = lambda v, sh: (v >> sh) & 31
+    # per-lane values against [P, J] try values (J == 1: plain [P] arrays, as XLA's CPU fusion prefers)
+    E2 = (lambda a: a[:, None]) if J > 1 else (lambda a: a)
+    E1 = lambda a: a[:, None]
 
     def cond(c):
         gstar = jnp.min(jnp.where(c["succ"] >= 0, c["succ"] * P + lane, big))
@@ -54,13 +65,15 @@ def room_chain(key: jax.Array, num_rooms: int, max_size: int, width: int, height
         return ~((gstar < big) & settled) & (c["it"] < MAX_ITERS)
 
     def body(c):
-        base = seed + jnp.uint32(0x9E3779B9) * c["it"].astype(jnp.uint32) + jnp.uint32(0x85EBCA6B) * lane.astype(jnp.uint32)
-        r = [(_hash(base ^ jnp.uint32((0x27D4EB2F * (j + 1)) & 0xFFFFFFFF)) >> 2).astype(jnp.int32) for j in range(7)]
-        live = c["succ"] < 0
-        k = c["k"]
+        live, k = c["succ"] < 0, c["k"]
+        first = k == 0
+        j = E2(c["tries"]) + (jnp.arange(J, dtype=jnp.int32)[None, :] if J > 1 else 0)  # try numbers
+        g = (c["att"] * P + lane).astype(jnp.uint32)
+        base = seed + E2(g) * jnp.uint32(0x9E3779B9) + (E2(k) * 8 + j).astype(jnp.uint32) * jnp.uint32(0x85EBCA6B)
+        r = [(_hash(base ^ jnp.uint32((0x27D4EB2F * (i + 1)) & 0xFFFFFFFF)) >> 2).astype(jnp.int32) for i in range(7)]
         sx = 4 + r[0] % (max_size - 3)
         sy = 4 + r[1] % (max_size - 3)
-        last = c["last"]
+        last = E2(c["last"])
         ptx, pty, psx, psy, pew = f5(last, 0), f5(last, 5), f5(last, 10), f5(last, 15), f5(last, 20)
         exit_wall = (pew + 1 + r[4] % 3) % 4
         along_y = pty + 1 + r[5] % (psy - 2)
@@ -72,32 +85,38 @@ def room_chain(key: jax.Array, num_rooms: int, max_size: int, width: int, height
         off_x = dx - sx + 2 + r[6] % (sx - 2)
         tx = jnp.where(entry == 0, dx - sx + 1, jnp.where(entry == 2, dx, off_x))
         ty = jnp.where(entry == 1, dy - sy + 1, jnp.where(entry == 3, dy, off_y))
-        first = k == 0
-        # the first room's top-left corner is the random "entry door" position
+        # the first room's top-left corner is the random "entry door" position (one try only)
         fx, fy = r[2] % (width - 2), r[3] % (width - 2)
-        tx, ty = jnp.where(first, fx, tx), jnp.where(first, fy, ty)
-        entry = jnp.where(first, 2, entry)
-        dx, dy = jnp.where(first, fx, dx), jnp.where(first, fy, dy)
+        f2 = E2(first)
+        tx, ty = jnp.where(f2, fx, tx), jnp.where(f2, fy, ty)
+        entry = jnp.where(f2, 2, entry)
+        dx, dy = jnp.where(f2, fx, dx), jnp.where(f2, fy, dy)
 
         inside = (tx >= 0) & (ty >= 0) & (tx + sx <= width) & (ty + sy < height)
-        R = c["rooms"]
+        T = lambda a: a[..., None]
+        R = c["rooms"][:, None, :] if J > 1 else c["rooms"]
         rx, ry, rw, rh = f5(R, 0), f5(R, 5), f5(R, 10), f5(R, 15)
-        T = lambda a: a[:, None]
         apart = (T(tx + sx) < rx) | (rx + rw <= T(tx)) | (T(ty + sy) < ry) | (ry + rh <= T(ty))
-        others = slots < T(k - 1)  # MiniGrid skips the previous room (they share a wall)
-        ok = live & inside & jnp.all(apart | ~others, 1)
-
-        room = tx | (ty << 5) | (sx << 10) | (sy << 15) | (entry << 20)
-        slot = (slots == T(k)) & T(ok)
-        tries = jnp.where(ok, 0, c["tries"] + 1)
+        others = (slots[:, None, :] if J > 1 else slots) < T(E2(k) - 1)  # MiniGrid skips the previous room (they share a wall)
+        allowed = j < jnp.where(f2, 1, 8)
+        ok_j = E2(live) & allowed & inside & jnp.all(apart | ~others, -1)  # [P, J]
+        if J == 1:
+            ok, take = ok_j, lambda a: a
+        else:
+            ok, pick = jnp.any(ok_j, 1), jnp.argmax(ok_j, 1)
+            take = lambda a: jnp.take_along_axis(a, pick[:, None], 1)[:, 0]
+        slot = (slots == E1(k)) & E1(ok)
+        tries = jnp.where(ok, 0, c["tries"] + J)
         dead = live & ~ok & (first | (tries >= 8))
         new_k = jnp.where(ok, k + 1, jnp.where(dead, 0, k))
         done = ok & (new_k == n)
+        room = take(tx | (ty << 5) | (sx << 10) | (sy << 15) | (entry << 20))
+        put = lambda v, old: jnp.where(slot, E1(v), old)
         return {
             "it": c["it"] + 1, "k": new_k, "tries": jnp.where(dead, 0, tries),
             "att": c["att"] + (dead | done), "succ": jnp.where(done, c["att"], c["succ"]),
-            "rooms": jnp.where(slot, T(room), R), "doors": jnp.where(slot, T(dx | (dy << 5)), c["doors"]),
-            "last": jnp.where(ok, room, last),
+            "rooms": put(room, c["rooms"]), "doors": put(take(dx | (dy << 5)), c["doors"]),
+            "last": jnp.where(ok, room, c["last"]),
         }
 
     init = {
@@ -131,24 +150,28 @@ class MultiRoom(E.MiniGridEnv):
     name = "multiroom"
 
     def __init__(self, num_rooms: int = 6, max_room_size: int = 10, size: int = 25, noisy_tv: bool = False,
-                 max_steps: int | None = None, lanes: int | None = None):
+                 max_steps: int | None = None, lanes: int | None = None, tries_per_iter: int | None = None):
         if num_rooms < 1 or max_room_size < 4:
             raise ValueError(f"MultiRoom needs num_rooms >= 1 and max_room_size >= 4, got {num_rooms}, {max_room_size}")
         super().__init__(size, size, 20 * num_rooms if max_steps is None else max_steps)
         self.num_rooms, self.max_room_size, self.noisy_tv = num_rooms, max_room_size, noisy_tv
         # parallel chain attempts per level: the big layouts need ~1e3-1e4 tries (as in MiniGrid)
         self.lanes = lanes if lanes is not None else (256 if num_rooms >= 10 and max_room_size >= 8 else 8)
+        # speed only (the layouts do not depend on it): a GPU pays per loop iteration, a CPU per try
+        self.tries_per_iter = tries_per_iter if tries_per_iter is not None else (1 if jax.default_backend() == "cpu" else 8)
         self.name = f"MultiRoom{'NoisyTV' if noisy_tv else ''}-N{num_rooms}-S{max_room_size}"
 
     def rooms(self, level: jax.Array) -> dict[str, jax.Array]:
         """The room chain of level ``level`` (tops, sizes, entry doors, count), for statistics."""
         k_chain = jax.random.split(jax.random.PRNGKey(level))[0]
-        return room_chain(k_chain, self.num_rooms, self.max_room_size, self.width, self.height, self.lanes)
+        return room_chain(k_chain, self.num_rooms, self.max_room_size, self.width, self.height, self.lanes,
+                          self.tries_per_iter)
 
     def generate(self, key):
         k_chain, k_rest = jax.random.split(key)
         rng = G.Draws(k_rest, self.num_rooms + 6)
-        ch = room_chain(k_chain, self.num_rooms, self.max_room_size, self.width, self.height, self.lanes)
+        ch = room_chain(k_chain, self.num_rooms, self.max_room_size, self.width, self.height, self.lanes,
+                          self.tries_per_iter)
         x, y = G.coords(self.width, self.height)
         top, size = ch["top"], ch["size"]
         valid = jnp.arange(self.num_rooms) < ch["count"]
