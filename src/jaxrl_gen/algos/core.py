@@ -307,14 +307,14 @@ class Trainer:
         rollout for the last step, and the parked final observations' values where an episode
         truncated (where one terminated the entry is never used)."""
         net, n, slots = self.net, self.cfg.num_envs, buf["t"].shape[1]
-        no_reset = jnp.zeros(n, bool)
-        _, last = net.apply(state.params, state.carry, self._prep_obs(state.obs_stats, state.obs), no_reset)
-        flat = lambda x: x.reshape((n * slots,) + x.shape[2:])
-        _, parked = net.apply(state.params, jax.tree_util.tree_map(flat, buf["carry"]),
-                              self._prep_obs(state.obs_stats, flat(buf["obs"])), jnp.zeros(n * slots, bool))
-        nxt = jnp.concatenate([values[1:], last.value[None]], 0)
+        # one network pass over the observation after the rollout and the parked ones
+        join = lambda now, parked: jnp.concatenate([now, parked.reshape((n * slots,) + parked.shape[2:])], 0)
+        carry = jax.tree_util.tree_map(join, state.carry, buf["carry"])
+        obs = self._prep_obs(state.obs_stats, join(state.obs, buf["obs"]))
+        _, out = net.apply(state.params, carry, obs, jnp.zeros(n * (slots + 1), bool))
+        nxt = jnp.concatenate([values[1:], out.value[None, :n]], 0)
         cols = jnp.broadcast_to(jnp.arange(n)[:, None], (n, slots))
-        return nxt.at[buf["t"], cols].set(parked.value.reshape(n, slots), mode="drop")
+        return nxt.at[buf["t"], cols].set(out.value[n:].reshape(n, slots), mode="drop")
 
     # ---------------------------------------------------------------- losses
     def _forward(self, params, batch, obs):
