@@ -521,7 +521,8 @@ def per_seed(rows: list[dict[str, Any]], key: str, smooth: int = 1,
     the thesis's rolling mean over the last E finished episodes (each logged value is a mean over
     ``train/episodes`` episodes; whole logs are taken until they hold E, a log without episodes
     repeats the last mean, and points before the first E episodes are dropped, so a few lucky early
-    episodes do not count as a solved task)."""
+    episodes do not count as a solved task; a run that logs no ``train/episodes`` counts each
+    logged value as one episode)."""
     by: dict[Any, dict[Any, list[tuple[int, float, float]]]] = {}
     for r in rows:
         v = r.get(key)
