@@ -77,7 +77,7 @@ def test_continuous_actions_gaussian_head():
 
 @pytest.mark.parametrize("opts", [dict(obs_norm=True, reward_norm=True, lr_schedule="linear"),
                                   dict(algo="impala"), dict(algo="ppo-lstm"), dict(cell="gru", algo="impala"),
-                                  dict(reset_ratio=2)])
+                                  dict(reset_ratio=2), dict(level_pool=8)])
 def test_variants_train_without_nan(opts):
     cfg = tiny(**opts)
     state, m, ev = _train(Trainer(cfg), cfg)

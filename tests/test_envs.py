@@ -8,7 +8,7 @@ import pytest
 
 from jaxrl_gen.envs.registry import UnknownNameError, get_preset, make, names
 from jaxrl_gen.envs.spaces import Box, Discrete
-from jaxrl_gen.envs.wrappers import AutoReset, EpisodeStats, LevelSet, OptimisticVecEnv, VecEnv
+from jaxrl_gen.envs.wrappers import AutoReset, EpisodeStats, LevelSet, OptimisticVecEnv, PooledVecEnv, VecEnv
 
 
 @pytest.mark.parametrize("name", names())
@@ -133,6 +133,33 @@ def test_optimistic_reset_generates_only_a_fraction_and_keeps_stats():
     assert len(np.unique(np.asarray(state.env_state.level))) <= 2
     assert bool(jnp.all(state.episode_return == 0)) and bool(jnp.all(state.env_state.time == 0))
     np.testing.assert_array_equal(info["episode"]["length"], 2)
+
+
+def test_level_pool_hands_out_distinct_levels_in_order_then_wraps():
+    env, params = make("gridnav")
+    params = params.replace(max_steps=2)
+    venv = PooledVecEnv(EpisodeStats(env), 8, LevelSet(0, 0), pool_size=12)
+    obs, state = venv.reset(jax.random.PRNGKey(0), params)
+    pool = venv.new_pool(jax.random.PRNGKey(5), params)
+    pool_levels = np.asarray(pool.state.env_state.level)
+    assert len(np.unique(pool_levels)) == 12
+    step = jax.jit(venv.step_pool)
+    a = jnp.zeros(8, jnp.int32)
+    levels, drawn = [], 0
+    for t in range(6):  # every env truncates every 2nd step: 3 rounds of 8 resets from a pool of 12
+        (obs, state, r, term, trunc, info), pool = step(jax.random.PRNGKey(t), state, a, params, pool)
+        done = np.asarray(term | trunc)
+        if done.any():
+            lv = np.asarray(state.env_state.level)[done]
+            np.testing.assert_array_equal(lv, pool_levels[(drawn + np.arange(done.sum())) % 12])
+            np.testing.assert_array_equal(np.asarray(obs)[done], np.asarray(pool.obs)[(drawn + np.arange(done.sum())) % 12])
+            drawn += int(done.sum())
+            levels.append(lv)
+        assert int(pool.used) == drawn
+    assert drawn == 24 and len(np.unique(levels[0])) == 8  # envs finishing together get different levels
+    assert bool(jnp.all(state.episode_return == 0)) and bool(jnp.all(state.env_state.time == 0))
+    with pytest.raises(TypeError, match="step_pool"):
+        venv.step(jax.random.PRNGKey(0), state, a, params)
 
 
 def test_episode_stats_report_return_length_success():

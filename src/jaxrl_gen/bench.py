@@ -56,30 +56,39 @@ def _timed(fn, *args, repeats: int = 3) -> tuple[float, float]:
     return compile_s, best
 
 
-def env_rollout(name: str, num_envs: int, num_steps: int, reset_ratio: int = 1):
-    """A ``key -> checksum`` function stepping ``num_envs`` envs of ``name`` ``num_steps`` times."""
+def env_rollout(name: str, num_envs: int, num_steps: int, reset_ratio: int = 1, level_pool: int = 0,
+                rollout_len: int | None = None):
+    """A ``key -> checksum`` function stepping ``num_envs`` envs of ``name`` ``num_steps`` times
+    with random actions; with ``level_pool``, a new pool every ``rollout_len`` steps, as in training."""
     from jaxrl_gen.envs.registry import get_preset, make
-    from jaxrl_gen.envs.wrappers import AutoReset, EpisodeStats, OptimisticVecEnv, VecEnv
+    from jaxrl_gen.envs.wrappers import vec_env
 
     env, params = make(name)
-    levels = get_preset(name).train_levels()
-    stats = EpisodeStats(env)
-    venv = (OptimisticVecEnv(stats, num_envs, levels, reset_ratio) if reset_ratio > 1
-            else VecEnv(AutoReset(stats, levels), num_envs))
+    venv = vec_env(env, num_envs, get_preset(name).train_levels(), reset_ratio, level_pool)
     space = env.action_space(params)
+    chunk = rollout_len or num_steps
+    if num_steps % chunk:
+        raise ValueError(f"num_steps ({num_steps}) must be a multiple of rollout_len ({chunk})")
 
     def rollout(key):
         k0, k1 = jax.random.split(key)
         _, state = venv.reset(k0, params)
 
         def body(c, k):
-            state, acc = c
+            state, acc, pool = c
             ka, ks = jax.random.split(k)
             act = jax.vmap(space.sample)(jax.random.split(ka, num_envs))
-            obs, state, r, term, trunc, _ = venv.step(ks, state, act, params)
-            return (state, acc + r.sum() + obs.astype(jnp.float32).mean()), None
+            (obs, state, r, term, trunc, _), pool = venv.step_pool(ks, state, act, params, pool)
+            return (state, acc + r.sum() + obs.astype(jnp.float32).mean(), pool), None
 
-        (_, acc), _ = jax.lax.scan(body, (state, jnp.zeros(())), jax.random.split(k1, num_steps))
+        def segment(c, k):
+            state, acc = c
+            k_pool, k_steps = jax.random.split(k)
+            pool = venv.new_pool(k_pool, params)
+            (state, acc, _), _ = jax.lax.scan(body, (state, acc, pool), jax.random.split(k_steps, chunk))
+            return (state, acc), None
+
+        (_, acc), _ = jax.lax.scan(segment, (state, jnp.zeros(())), jax.random.split(k1, num_steps // chunk))
         return acc
 
     return rollout
@@ -189,7 +198,8 @@ def bench_explore(path: str, batch_sizes: list[int], updates: int, num_seeds: in
                          "steps_per_s": frames / t, "compile_s": c, "seconds_per_update": t / updates})
             print(_fmt(rows[-1]), flush=True)
         steps = cfg.num_steps * updates
-        c, t = _timed(env_rollout(cfg.env, n * num_seeds, steps, cfg.reset_ratio), jax.random.PRNGKey(0), repeats=2)
+        c, t = _timed(env_rollout(cfg.env, n * num_seeds, steps, cfg.reset_ratio, cfg.level_pool, cfg.num_steps),
+                      jax.random.PRNGKey(0), repeats=2)
         rows.append({"suite": "explore", "task": f"{cfg.env} env alone", "num_envs": n * num_seeds,
                      "steps_per_s": n * num_seeds * steps / t, "compile_s": c})
         print(_fmt(rows[-1]), flush=True)

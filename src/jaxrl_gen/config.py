@@ -54,6 +54,9 @@ class Config:
     test_levels: str = _f("preset", "held-out levels", choices=("preset", "full", "disjoint"))
     reset_ratio: int = _f(1, "1 = reset every finished env in the same step; r > 1 = optimistic reset "
                           "generating ceil(num_envs / r) new levels per step")
+    level_pool: int = _f(0, "0 = off; k > 0 = generate k * num_envs levels in one batch before each rollout "
+                         "and hand them in turn to the envs that finish (instead of reset_ratio; for slow "
+                         "generators)")
     # network (static)
     torso: str = _f("mlp", "network torso", choices=("mlp", "minigrid", "impala"))
     hidden: list = _f([64, 64], "hidden layer sizes of the torso's dense part")

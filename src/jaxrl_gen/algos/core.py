@@ -32,7 +32,7 @@ from jaxrl_gen.algos.plugins import OBS_TRANSFORMS, IntrinsicReward, LossContext
 from jaxrl_gen.config import Config, HParams
 from jaxrl_gen.envs.registry import get_preset, make
 from jaxrl_gen.envs.spaces import Box
-from jaxrl_gen.envs.wrappers import AutoReset, EpisodeStats, OptimisticVecEnv, VecEnv
+from jaxrl_gen.envs.wrappers import PooledVecEnv, vec_env
 from jaxrl_gen.networks import ActorCritic, NetConfig
 
 sg = jax.lax.stop_gradient
@@ -137,11 +137,7 @@ class Trainer:
             None if cfg.num_levels < 0 else cfg.num_levels, None if cfg.start_level < 0 else cfg.start_level
         )
         self.test_levels = preset.test_levels(self.train_levels, None if cfg.test_levels == "preset" else cfg.test_levels)
-        stats = EpisodeStats(self.env)
-        if cfg.reset_ratio > 1:
-            self.venv = OptimisticVecEnv(stats, cfg.num_envs, self.train_levels, cfg.reset_ratio)
-        else:
-            self.venv = VecEnv(AutoReset(stats, self.train_levels), cfg.num_envs)
+        self.venv = vec_env(self.env, cfg.num_envs, self.train_levels, cfg.reset_ratio, cfg.level_pool)
         self.action_space = self.env.action_space(self.env_params)
         self.obs_space = self.env.observation_space(self.env_params)
         self.net = ActorCritic(
@@ -244,15 +240,15 @@ class Trainer:
         n, rows = cfg.num_envs, jnp.arange(cfg.num_envs)
 
         def step(carry, t):
-            s, key, buf = carry
+            s, key, buf, pool = carry
             key, k_act, k_env = jax.random.split(key, 3)
             obs_in = self._prep_obs(s.obs_stats, s.obs)
             net_carry, out = net.apply(s.params, s.carry, obs_in, s.reset)
             dist = net.dist(out.dist_params)
             action = dist.sample(seed=k_act)
             logp = dist.log_prob(action)
-            obs, env_state, reward, term, trunc, info = self.venv.step(
-                k_env, s.env_state, self._to_env_action(action), self.env_params
+            (obs, env_state, reward, term, trunc, info), pool = self.venv.step_pool(
+                k_env, s.env_state, self._to_env_action(action), self.env_params, pool
             )
             done = term | trunc
             final_obs = info["final_obs"]
@@ -288,7 +284,7 @@ class Trainer:
                 env_state=env_state, obs=obs, carry=net_carry, reset=done, episodic=episodic,
                 obs_stats=obs_stats, ret_stats=ret_stats, ret_acc=jnp.where(done, 0.0, ret_acc),
             )
-            return (s, key, buf), rec
+            return (s, key, buf, pool), rec
 
         carry0 = state.carry
         buf = None
@@ -296,7 +292,15 @@ class Trainer:
             grow = lambda x: jnp.zeros((n, slots) + x.shape[1:], x.dtype)
             buf = {"t": jnp.full((n, slots), cfg.num_steps, jnp.int32), "obs": grow(state.obs),
                    "carry": jax.tree_util.tree_map(grow, state.carry), "count": jnp.zeros(n, jnp.int32)}
-        (state, key, buf), traj = jax.lax.scan(step, (state, state.key, buf), jnp.arange(cfg.num_steps))
+        key = state.key
+        if isinstance(self.venv, PooledVecEnv):
+            key, k_pool = jax.random.split(key)
+            pool = self.venv.new_pool(k_pool, self.env_params)
+        else:
+            pool = None
+        (state, key, buf, pool), traj = jax.lax.scan(step, (state, key, buf, pool), jnp.arange(cfg.num_steps))
+        if pool is not None:  # episodes that began on a pool level already handed out in this rollout
+            traj["pool_reused"] = jnp.maximum(pool.used - self.venv.pool_size, 0)
         if slots is not None:
             traj["next_value"] = self._next_values(state, traj["value"], buf)
         traj["carry0"] = carry0
@@ -526,6 +530,8 @@ class Trainer:
             "train/episodes": ep["done"].sum().astype(jnp.float32),
             "train/reward": traj["ext_reward"].mean(),
         })
+        if "pool_reused" in traj:
+            metrics["train/pool_reused"] = traj["pool_reused"].astype(jnp.float32)
         return state.replace(intr=intr, update=state.update + 1), metrics
 
     # ---------------------------------------------------------------- evaluation

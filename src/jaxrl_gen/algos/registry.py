@@ -80,6 +80,11 @@ def validate(cfg: Config) -> None:
                  "value_epochs", "value_every"):
         if getattr(cfg, name) < 1:
             raise ConfigError(f"option {name!r} must be >= 1, got {getattr(cfg, name)}")
+    if cfg.level_pool < 0:
+        raise ConfigError(f"option 'level_pool' must be >= 0 (0 = off), got {cfg.level_pool}")
+    if cfg.level_pool > 0 and cfg.reset_ratio > 1:
+        raise ConfigError(f"set one of reset_ratio > 1 (optimistic reset) or level_pool > 0 (levels generated "
+                          f"per rollout), not both: got reset_ratio={cfg.reset_ratio}, level_pool={cfg.level_pool}")
     if cfg.eval_steps < 0:
         raise ConfigError(f"option 'eval_steps' must be >= 0, got {cfg.eval_steps}")
     if any(h < 1 for h in cfg.hidden):

@@ -1,9 +1,10 @@
 """Wrappers written once for every environment: level sampling, episode statistics, auto-reset.
 
-Typical stack (built by :func:`jaxrl_gen.envs.registry.make_vec`)::
+Typical stacks (:func:`vec_env` picks one from the trainer's settings)::
 
-    VecEnv(AutoReset(EpisodeStats(env), levels), num_envs)        # reset in the same step
-    OptimisticVecEnv(EpisodeStats(env), levels, num_envs, ratio)  # expensive generators
+    VecEnv(AutoReset(EpisodeStats(env), levels), num_envs)         # reset in the same step
+    OptimisticVecEnv(EpisodeStats(env), num_envs, levels, ratio)  # expensive generators
+    PooledVecEnv(EpisodeStats(env), num_envs, levels, pool_size)  # levels generated per rollout
 
 Auto-reset keeps the pre-reset observation in ``info["final_obs"]`` so that a learner can
 bootstrap through truncation (``truncated`` is never folded into ``terminated``).
@@ -180,6 +181,14 @@ class VecEnv:
         keys = jax.random.split(key, self.num_envs)
         return jax.vmap(self.env.step, in_axes=(0, 0, 0, None))(keys, state, action, params)
 
+    def new_pool(self, key, params=None) -> "LevelPool | None":
+        """Levels for the next rollout, generated ahead (None: this vec env resets as it goes)."""
+        return None
+
+    def step_pool(self, key, state, action, params, pool):
+        """``step`` that may hand out levels from ``pool``; returns ``(step outputs, pool)``."""
+        return self.step(key, state, action, params), pool
+
 
 class OptimisticVecEnv(VecEnv):
     """Batched auto-reset that generates only ``ceil(num_envs / reset_ratio)`` new levels per step
@@ -208,13 +217,82 @@ class OptimisticVecEnv(VecEnv):
         )
         done = jnp.logical_or(term, trunc)
         levels = self.levels.sample(k_level, (self.num_resets,))
-        obs_re, state_re = jax.vmap(self.env.reset_to_level, in_axes=(0, None))(levels, params)
-        # the j-th finished env takes generated reset j (mod num_resets)
-        slot = (jnp.cumsum(done) - 1) % self.num_resets
-        pick = lambda x: x[slot]
-        obs_re, state_re = pick(obs_re), jax.tree_util.tree_map(pick, state_re)
-        sel = lambda a, b: jax.vmap(_select)(done, a, b)
-        info = dict(info)
-        info["final_obs"] = obs
-        info["final_state"] = state_st
-        return sel(obs_re, obs), sel(state_re, state_st), reward, term, trunc, info
+        fresh = jax.vmap(self.env.reset_to_level, in_axes=(0, None))(levels, params)
+        new_obs, new_state = _hand_out(done, jnp.int32(0), fresh, obs, state_st)
+        return new_obs, new_state, reward, term, trunc, _final(info, obs, state_st)
+
+
+class LevelPool(struct.PyTreeNode):
+    """Levels generated ahead (initial observations and states ``[Q, ...]``) and how many of them
+    have been handed out (``used``; past ``Q`` they are handed out again from the first)."""
+
+    obs: Any
+    state: Any
+    used: jax.Array
+
+
+class PooledVecEnv(VecEnv):
+    """Batched auto-reset from a pool of ``pool_size`` levels generated in one batch per rollout.
+
+    The trainer calls ``new_pool`` once before each rollout and passes the pool through
+    ``step_pool``; the j-th env to finish in the rollout takes pool level j. One large batch costs
+    far fewer serial steps than a few levels every step (generators with rejection loops, e.g.
+    MultiRoom's, pay per loop iteration on a GPU), and unlike ``OptimisticVecEnv`` the envs that
+    finish in the same step get different levels. Should more than ``pool_size`` episodes end in one
+    rollout, the pool is handed out again from its first level (``pool.used`` tells how many were
+    taken; size it above ``num_envs * num_steps / episode length``).
+    """
+
+    def __init__(self, env: Environment, num_envs: int, levels: LevelSet = LevelSet(), pool_size: int = 0):
+        super().__init__(env, num_envs)
+        if pool_size < 1:
+            raise ValueError(f"pool_size must be >= 1, got {pool_size}")
+        self.levels = levels
+        self.pool_size = pool_size
+
+    def reset(self, key, params=None):
+        levels = self.levels.sample(key, (self.num_envs,))
+        return jax.vmap(self.env.reset_to_level, in_axes=(0, None))(levels, params)
+
+    def new_pool(self, key, params=None) -> LevelPool:
+        levels = self.levels.sample(key, (self.pool_size,))
+        obs, state = jax.vmap(self.env.reset_to_level, in_axes=(0, None))(levels, params)
+        return LevelPool(obs, state, jnp.int32(0))
+
+    def step_pool(self, key, state, action, params, pool: LevelPool):
+        obs, state_st, reward, term, trunc, info = super().step(key, state, action, params)
+        done = jnp.logical_or(term, trunc)
+        new_obs, new_state = _hand_out(done, pool.used, (pool.obs, pool.state), obs, state_st)
+        pool = pool.replace(used=pool.used + done.sum(dtype=jnp.int32))
+        return (new_obs, new_state, reward, term, trunc, _final(info, obs, state_st)), pool
+
+    def step(self, key, state, action, params=None):
+        raise TypeError("PooledVecEnv hands out levels from a pool: call new_pool() and step_pool()")
+
+
+def _hand_out(done: jax.Array, start: jax.Array, fresh: tuple[Any, Any], obs: Any, state: Any) -> tuple[Any, Any]:
+    """Give the j-th finished env (in env order) fresh level ``start + j`` (mod the batch size)."""
+    n_fresh = jax.tree_util.tree_leaves(fresh[0])[0].shape[0]
+    slot = (start + jnp.cumsum(done) - 1) % n_fresh
+    obs_re, state_re = jax.tree_util.tree_map(lambda x: x[slot], fresh)
+    sel = lambda a, b: jax.vmap(_select)(done, a, b)
+    return sel(obs_re, obs), sel(state_re, state)
+
+
+def _final(info: dict, obs: Any, state: Any) -> dict:
+    info = dict(info)
+    info["final_obs"] = obs
+    info["final_state"] = state
+    return info
+
+
+def vec_env(env: Environment, num_envs: int, levels: LevelSet = LevelSet(), reset_ratio: int = 1,
+            level_pool: int = 0) -> VecEnv:
+    """The auto-resetting vec env of the config options ``reset_ratio`` and ``level_pool`` (levels
+    generated per env and rollout) over ``EpisodeStats(env)``."""
+    stats = EpisodeStats(env)
+    if level_pool > 0:
+        return PooledVecEnv(stats, num_envs, levels, level_pool * num_envs)
+    if reset_ratio > 1:
+        return OptimisticVecEnv(stats, num_envs, levels, reset_ratio)
+    return VecEnv(AutoReset(stats, levels), num_envs)
