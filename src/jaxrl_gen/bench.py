@@ -225,6 +225,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--sweep-runs", nargs="+", type=int, default=[1, 8, 32, 128, 512])
     p.add_argument("--sweep-envs", nargs="+", default=["GridNav-5x5"], help="tasks of the sweep suite")
     p.add_argument("--sweep-num-envs", type=int, default=64, help="envs per run in the sweep suite")
+    p.add_argument("--sweep-level-pool", type=int, default=0,
+                   help="gridworld sweep rows: levels per env per rollout from a pool (0: optimistic reset, ratio 16)")
     p.add_argument("--split-env", default="maze")
     p.add_argument("--split-num-envs", type=int, default=64)
     p.add_argument("--split-torso", default="impala")
@@ -255,9 +257,9 @@ def main(argv: list[str] | None = None) -> int:
         save()
     if "sweep" in a.suites:
         for env in a.sweep_envs:
-            # gridworld levels are costly to generate: optimistic reset, as a training run would use
-            extra = {} if env.startswith(("GridNav", "PointMass")) else {"torso": "minigrid", "hidden": [64],
-                                                                          "reset_ratio": 16}
+            # gridworld levels are costly to generate: optimistic reset or a level pool, as a training run would use
+            resets = {"level_pool": a.sweep_level_pool} if a.sweep_level_pool else {"reset_ratio": 16}
+            extra = {} if env.startswith(("GridNav", "PointMass")) else {"torso": "minigrid", "hidden": [64], **resets}
             rows += bench_sweep(env, a.sweep_runs, a.sweep_num_envs, a.train_updates, extra)
             save()
     if "split" in a.suites:
