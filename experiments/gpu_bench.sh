@@ -19,7 +19,8 @@ for spec in "$@"; do
     train) args="--suites train --train-batch-sizes 64 1024 4096 --train-updates 10" ;;
     sweep) args="--suites sweep --sweep-runs 1 8 32 128 512 --sweep-envs GridNav-5x5 --sweep-num-envs 64 --train-updates 5" ;;
     sweepgrid) args="--suites sweep --sweep-runs 1 8 32 128 512 --sweep-envs MultiRoom-N4-S5 --sweep-num-envs 64 --train-updates 5" ;;
-    sweepgridpool) args="--suites sweep --sweep-runs 1 8 32 128 512 --sweep-envs MultiRoom-N4-S5 --sweep-num-envs 64 --sweep-level-pool 1 --train-updates 5" ;;
+    sweepgridpool) args="--suites sweep --sweep-runs 1 128 512 --sweep-envs MultiRoom-N4-S5 --sweep-num-envs 64 --sweep-level-pool 1 --sweep-split --train-updates 5" ;;
+    sweepgridsplit) args="--suites sweep --sweep-runs 1 128 --sweep-envs MultiRoom-N4-S5 GridNav-5x5 --sweep-num-envs 64 --sweep-split --train-updates 5" ;;
     split) args="--suites split --split-env maze --split-num-envs 256 --split-torso impala --train-updates 1" ;;
     pixel) args="--suites pixel --batch-sizes 64 1024 4096 16384 --num-steps 100" ;;
     minigrid) args="--suites minigrid --batch-sizes 1 64 1024 4096 16384 --num-steps 100" ;;

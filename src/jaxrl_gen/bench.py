@@ -125,9 +125,11 @@ def bench_train(env: str, batch_sizes: list[int], num_seeds: int, updates: int) 
     return rows
 
 
-def bench_sweep(env: str, runs_list: list[int], num_envs: int, updates: int, extra: dict | None = None) -> list[dict[str, Any]]:
+def bench_sweep(env: str, runs_list: list[int], num_envs: int, updates: int, extra: dict | None = None,
+                split: bool = False) -> list[dict[str, Any]]:
     """Sweep scaling: ``R`` PPO runs (settings x seeds, distinct learning rates) in one program;
-    env-steps/s summed over runs, and compile time."""
+    env-steps/s summed over runs, and compile time. With ``split``, also the environment alone over
+    the same ``R * num_envs`` envs and steps (random actions, same reset mode): its share of the time."""
     from jaxrl_gen.algos.core import Trainer, batch_hparams, run_keys
     from jaxrl_gen.algos.registry import config_for
 
@@ -146,6 +148,13 @@ def bench_sweep(env: str, runs_list: list[int], num_envs: int, updates: int, ext
         rows.append({"suite": "sweep", "task": f"{env} ppo, {n_runs} runs (x{sps / base:.1f} of 1 run)",
                      "num_envs": num_envs, "runs": n_runs, "steps_per_s": sps, "compile_s": compile_s})
         print(_fmt(rows[-1]), flush=True)
+        if split:
+            c_env, t_env = _timed(env_rollout(env, n_runs * num_envs, 32 * updates, cfg.reset_ratio, cfg.level_pool, 32),
+                                  jax.random.PRNGKey(0), repeats=2)
+            rows.append({"suite": "sweep", "task": f"{env} env alone, {n_runs} runs' envs ({100 * t_env / run_s:.0f}% of training)",
+                         "num_envs": n_runs * num_envs, "runs": n_runs, "steps_per_s": n_runs * num_envs * 32 * updates / t_env,
+                         "compile_s": c_env})
+            print(_fmt(rows[-1]), flush=True)
     return rows
 
 
@@ -225,6 +234,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--sweep-runs", nargs="+", type=int, default=[1, 8, 32, 128, 512])
     p.add_argument("--sweep-envs", nargs="+", default=["GridNav-5x5"], help="tasks of the sweep suite")
     p.add_argument("--sweep-num-envs", type=int, default=64, help="envs per run in the sweep suite")
+    p.add_argument("--sweep-split", action="store_true", help="sweep rows: also time the environment alone")
     p.add_argument("--sweep-level-pool", type=int, default=0,
                    help="gridworld sweep rows: levels per env per rollout from a pool (0: optimistic reset, ratio 16)")
     p.add_argument("--split-env", default="maze")
@@ -260,7 +270,7 @@ def main(argv: list[str] | None = None) -> int:
             # gridworld levels are costly to generate: optimistic reset or a level pool, as a training run would use
             resets = {"level_pool": a.sweep_level_pool} if a.sweep_level_pool else {"reset_ratio": 16}
             extra = {} if env.startswith(("GridNav", "PointMass")) else {"torso": "minigrid", "hidden": [64], **resets}
-            rows += bench_sweep(env, a.sweep_runs, a.sweep_num_envs, a.train_updates, extra)
+            rows += bench_sweep(env, a.sweep_runs, a.sweep_num_envs, a.train_updates, extra, a.sweep_split)
             save()
     if "split" in a.suites:
         rows += bench_split(a.split_env, a.split_num_envs, a.train_updates, a.split_torso, a.split_reset_ratio)
