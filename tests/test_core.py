@@ -68,6 +68,19 @@ def test_ppo_learns_gridnav_well_above_random():
     assert final > random_ret + 0.3, (random_ret, final)
 
 
+@pytest.mark.slow
+def test_impala_learns_gridnav_well_above_random():
+    """The V-trace learner (one gradient step per rollout) learns too; it needs ~10x PPO's frames."""
+    cfg = tiny("impala", num_envs=16, num_steps=32, total_steps=120_000, hidden=[64, 64], lr=3e-3,
+               num_levels=0, num_eval_envs=64, eval_steps=20, log_every=40)
+    trainer = Trainer(cfg)
+    state0 = trainer.init(run_keys(cfg), batch_hparams(cfg))
+    random_ret = float(jax.vmap(trainer._evaluate_all)(state0)["eval_train/return"][0])
+    _, metrics, evals = _train(trainer, cfg)
+    final = float(evals["eval_train/return"][-1, 0])
+    assert final > random_ret + 0.3, (random_ret, final)
+
+
 def test_continuous_actions_gaussian_head():
     cfg = tiny(env="pointmass")
     state, m, _ = _train(Trainer(cfg), cfg)
