@@ -148,10 +148,8 @@ class AutoReset(Wrapper):
         obs, state_st, reward, term, trunc, info = self.env.step(k_step, state, action, params)
         done = jnp.logical_or(term, trunc)
         obs_re, state_re = self.env.reset_to_level(self.levels.sample(k_level), params)
-        info = dict(info)
-        info["final_obs"] = obs
-        info["final_state"] = state_st
-        return _select(done, obs_re, obs), _select(done, state_re, state_st), reward, term, trunc, info
+        return (_select(done, obs_re, obs), _select(done, state_re, state_st), reward, term, trunc,
+                _final(info, obs, state_st))
 
 
 class VecEnv:
@@ -280,6 +278,7 @@ def _hand_out(done: jax.Array, start: jax.Array, fresh: tuple[Any, Any], obs: An
 
 
 def _final(info: dict, obs: Any, state: Any) -> dict:
+    """``info`` with the finished episode's last observation and state (see :class:`AutoReset`)."""
     info = dict(info)
     info["final_obs"] = obs
     info["final_state"] = state
