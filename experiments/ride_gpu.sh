@@ -6,7 +6,9 @@
 # processes sharing the GPU (each one's memory grows on demand), which fills a GPU that one small
 # program leaves idle between kernels. Run directories come back as $OUT/ride_runs.tgz.
 # Usage on the device: bash experiments/ride_gpu.sh [SECONDS] [CONFIG] [METHOD...]
-#   defaults: 150 s, experiments/ride/ppo-MultiRoom-N7-S4.toml, ride none; extra run flags in RUN_ARGS
+#   defaults: 150 s, experiments/ride/ppo-MultiRoom-N7-S4.toml, ride none; extra run flags in RUN_ARGS;
+#   RESUME=1 continues runs/gpu-<task>-<method> from its checkpoint (only on a machine still warm from the
+#   call that made it: checkpoints stay there, the returned tgz leaves them out)
 set -uo pipefail
 cap=${1:-150}; config=${2:-experiments/ride/ppo-MultiRoom-N7-S4.toml}; shift $(( $# < 2 ? $# : 2 ))
 methods=${*:-ride none}
@@ -20,8 +22,12 @@ if [ "${BENCH:-0}" = 1 ]; then
 fi
 task=$(basename "$config" .toml)
 run_one() {
-  timeout -s TERM -k 60 "$cap" python3 -m jaxrl_gen.run --config "$config" --bonus "$1" --num-seeds 3 \
-    --out "runs/gpu-$task-$1" --no-progress ${RUN_ARGS:-} > "$OUT/run_$task-$1.log" 2>&1
+  if [ "${RESUME:-0}" = 1 ]; then
+    set -- "$1" --resume "runs/gpu-$task-$1"
+  else
+    set -- "$1" --config "$config" --bonus "$1" --num-seeds 3 --out "runs/gpu-$task-$1" ${RUN_ARGS:-}
+  fi
+  timeout -s TERM -k 60 "$cap" python3 -m jaxrl_gen.run "${@:2}" --no-progress > "$OUT/run_$task-$1.log" 2>&1
   echo "=== $task +$1 done $(date +%T): $(tail -2 "$OUT/run_$task-$1.log" | tr '\n' ' ')" | tee -a "$OUT/ride_runs.log"
 }
 if [ "${PARALLEL:-0}" = 1 ]; then
