@@ -57,22 +57,14 @@ def test_vmapped_seed_equals_single_run():
 
 
 @pytest.mark.slow
-def test_ppo_learns_gridnav_well_above_random():
-    cfg = tiny(num_envs=16, num_steps=32, total_steps=40_000, num_epochs=4, num_minibatches=4, hidden=[64, 64],
-               num_levels=0, num_eval_envs=64, eval_steps=20, log_every=10)
-    trainer = Trainer(cfg)
-    state0 = trainer.init(run_keys(cfg), batch_hparams(cfg))
-    random_ret = float(jax.vmap(trainer._evaluate_all)(state0)["eval_train/return"][0])
-    _, metrics, evals = _train(trainer, cfg)
-    final = float(evals["eval_train/return"][-1, 0])
-    assert final > random_ret + 0.3, (random_ret, final)
-
-
-@pytest.mark.slow
-def test_impala_learns_gridnav_well_above_random():
-    """The V-trace learner (one gradient step per rollout) learns too; it needs ~10x PPO's frames."""
-    cfg = tiny("impala", num_envs=16, num_steps=32, total_steps=120_000, hidden=[64, 64], lr=3e-3,
-               num_levels=0, num_eval_envs=64, eval_steps=20, log_every=40)
+@pytest.mark.parametrize("algo, opts", [
+    ("ppo", dict(total_steps=40_000, num_epochs=4, num_minibatches=4, log_every=10)),
+    # the V-trace learner (one gradient step per rollout) learns too; it needs ~10x PPO's frames
+    ("impala", dict(total_steps=120_000, lr=3e-3, log_every=40)),
+])
+def test_learns_gridnav_well_above_random(algo, opts):
+    cfg = tiny(algo, num_envs=16, num_steps=32, hidden=[64, 64], num_levels=0, num_eval_envs=64, eval_steps=20,
+               **opts)
     trainer = Trainer(cfg)
     state0 = trainer.init(run_keys(cfg), batch_hparams(cfg))
     random_ret = float(jax.vmap(trainer._evaluate_all)(state0)["eval_train/return"][0])

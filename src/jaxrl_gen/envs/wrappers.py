@@ -188,7 +188,22 @@ class VecEnv:
         return self.step(key, state, action, params), pool
 
 
-class OptimisticVecEnv(VecEnv):
+class _BatchedResetVecEnv(VecEnv):
+    """A vec env that makes new levels in batches (``_fresh``) and hands them to finished envs."""
+
+    def __init__(self, env: Environment, num_envs: int, levels: LevelSet):
+        super().__init__(env, num_envs)
+        self.levels = levels
+
+    def _fresh(self, key, n: int, params) -> tuple[Any, Any]:
+        """Initial observations and states ``[n, ...]`` of ``n`` levels drawn from ``levels``."""
+        return jax.vmap(self.env.reset_to_level, in_axes=(0, None))(self.levels.sample(key, (n,)), params)
+
+    def reset(self, key, params=None):
+        return self._fresh(key, self.num_envs, params)
+
+
+class OptimisticVecEnv(_BatchedResetVecEnv):
     """Batched auto-reset that generates only ``ceil(num_envs / reset_ratio)`` new levels per step
     and hands them to the envs that finished (as in Craftax's optimistic reset).
 
@@ -197,25 +212,16 @@ class OptimisticVecEnv(VecEnv):
     """
 
     def __init__(self, env: Environment, num_envs: int, levels: LevelSet = LevelSet(), reset_ratio: int = 16):
-        super().__init__(env, num_envs)
+        super().__init__(env, num_envs, levels)
         if reset_ratio < 1:
             raise ValueError(f"reset_ratio must be >= 1, got {reset_ratio}")
-        self.levels = levels
         self.num_resets = max(1, -(-num_envs // reset_ratio))
-
-    def reset(self, key, params=None):
-        levels = self.levels.sample(key, (self.num_envs,))
-        return jax.vmap(self.env.reset_to_level, in_axes=(0, None))(levels, params)
 
     def step(self, key, state, action, params=None):
         k_step, k_level = jax.random.split(key)
-        keys = jax.random.split(k_step, self.num_envs)
-        obs, state_st, reward, term, trunc, info = jax.vmap(self.env.step, in_axes=(0, 0, 0, None))(
-            keys, state, action, params
-        )
+        obs, state_st, reward, term, trunc, info = super().step(k_step, state, action, params)
         done = jnp.logical_or(term, trunc)
-        levels = self.levels.sample(k_level, (self.num_resets,))
-        fresh = jax.vmap(self.env.reset_to_level, in_axes=(0, None))(levels, params)
+        fresh = self._fresh(k_level, self.num_resets, params)
         new_obs, new_state = _hand_out(done, jnp.int32(0), fresh, obs, state_st)
         return new_obs, new_state, reward, term, trunc, _final(info, obs, state_st)
 
@@ -229,7 +235,7 @@ class LevelPool(struct.PyTreeNode):
     used: jax.Array
 
 
-class PooledVecEnv(VecEnv):
+class PooledVecEnv(_BatchedResetVecEnv):
     """Batched auto-reset from a pool of ``pool_size`` levels generated in one batch per rollout.
 
     The trainer calls ``new_pool`` once before each rollout and passes the pool through
@@ -242,19 +248,13 @@ class PooledVecEnv(VecEnv):
     """
 
     def __init__(self, env: Environment, num_envs: int, levels: LevelSet = LevelSet(), pool_size: int = 0):
-        super().__init__(env, num_envs)
+        super().__init__(env, num_envs, levels)
         if pool_size < 1:
             raise ValueError(f"pool_size must be >= 1, got {pool_size}")
-        self.levels = levels
         self.pool_size = pool_size
 
-    def reset(self, key, params=None):
-        levels = self.levels.sample(key, (self.num_envs,))
-        return jax.vmap(self.env.reset_to_level, in_axes=(0, None))(levels, params)
-
     def new_pool(self, key, params=None) -> LevelPool:
-        levels = self.levels.sample(key, (self.pool_size,))
-        obs, state = jax.vmap(self.env.reset_to_level, in_axes=(0, None))(levels, params)
+        obs, state = self._fresh(key, self.pool_size, params)
         return LevelPool(obs, state, jnp.int32(0))
 
     def step_pool(self, key, state, action, params, pool: LevelPool):
