@@ -163,3 +163,23 @@ def test_initialising_many_runs_does_not_deadlock_the_cpu():
     except subprocess.TimeoutExpired:
         pytest.fail("initialising 32 runs hung (batched QR deadlock)")
     assert r.returncode == 0 and "done" in r.stdout, r.stderr[-2000:]
+
+
+def test_resume_with_larger_total_steps_extends_a_finished_run(tmp_path):
+    """--resume DIR --total-steps N continues a finished constant-lr run to N steps, with the same
+    metrics as a run started with N; a shrinking budget, a decaying schedule and any other option
+    beside --resume exit 2 before compiling."""
+    cfg = tiny(total_steps=4 * 8 * 4)
+    long = train_run(cfg.replace(total_steps=4 * 8 * 8), tmp_path / "long", progress=False)
+    assert not long.interrupted
+    train_run(cfg, tmp_path / "short", progress=False)
+    assert main(["--resume", str(tmp_path / "short"), "--total-steps", str(4 * 8 * 8), "--no-progress"]) == 0
+    a, b = _rows(tmp_path / "long"), _rows(tmp_path / "short")
+    assert len(a) == len(b) == 8
+    for ra, rb in zip(a, b):
+        assert {k: v for k, v in ra.items() if v is not None} == {k: v for k, v in rb.items() if v is not None}
+    assert json.loads((tmp_path / "short" / "config.json").read_text())["config"]["total_steps"] == 4 * 8 * 8
+    for extra in (["--total-steps", "32"], ["--lr", "0.1"]):
+        assert main(["--resume", str(tmp_path / "short"), *extra]) == 2
+    train_run(cfg.replace(lr_schedule="linear"), tmp_path / "lin", progress=False)
+    assert main(["--resume", str(tmp_path / "lin"), "--total-steps", str(4 * 8 * 8)]) == 2

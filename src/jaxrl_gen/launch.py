@@ -96,7 +96,8 @@ def train_run(cfg: Config, run_dir: str | Path | None = None, resume: bool = Fal
 
     With ``resume``, the state is restored from the directory's checkpoint and training continues
     from the chunk after it; metrics logged after that checkpoint are dropped and recomputed, so a
-    resumed run's metrics equal an uninterrupted run's. ``stop_after_chunks`` stops early (tests).
+    resumed run's metrics equal an uninterrupted run's. A larger ``cfg.total_steps`` than the stored
+    one extends the run (constant learning rate only; checked by ``run.extended``). ``stop_after_chunks`` stops early (tests).
     """
     t_start = time.time()
     rd = RunDir(run_dir or cfg.out or default_run_dir(cfg))
@@ -120,6 +121,9 @@ def train_run(cfg: Config, run_dir: str | Path | None = None, resume: bool = Fal
         state, meta = rd.load_checkpoint(state)
         start_chunk = int(meta["next_chunk"])
         rd.truncate_metrics(start_chunk * cfg.log_every)
+        stored, extra = rd.read_config()
+        if stored.total_steps != cfg.total_steps:  # extended (run.extended): later resumes keep the new budget
+            rd.write_config(stored.replace(total_steps=cfg.total_steps), {**extra, "num_updates": trainer.num_updates})
     else:
         rd.write_config(cfg, {"runs": run_info, "train_levels": vars(trainer.train_levels),
                               "test_levels": vars(trainer.test_levels), "num_updates": trainer.num_updates,

@@ -75,7 +75,8 @@ def resolve(argv: Sequence[str] | None = None) -> tuple[Config, argparse.Namespa
     from jaxrl_gen.config import build
 
     cfg = build(cli, cfg)
-    validate(cfg)
+    if not args.resume:  # a resumed run's stored config is checked when main loads it
+        validate(cfg)
     from jaxrl_gen import sweep
 
     dims, samples = sweep.parse_table(sweep_table) if sweep_table else ([], None)
@@ -91,9 +92,40 @@ def resolve(argv: Sequence[str] | None = None) -> tuple[Config, argparse.Namespa
     from jaxrl_gen.sharding import choose_layout, resolve_devices
 
     n_dev = len(resolve_devices(cfg.devices))
-    if not dims:
+    if not dims and not args.resume:
         choose_layout(cfg.parallel, n_dev, cfg.num_seeds, cfg.num_envs)
     return cfg, args
+
+
+def resume_options(args: argparse.Namespace, sweep_resume: bool) -> dict[str, Any]:
+    """The config options given beside ``--resume``: a resumed run keeps its stored config, so only
+    ``--devices`` (this machine's) and, for a single run, ``--total-steps`` (a longer budget) may be
+    given; anything else would be silently ignored, so it is an error."""
+    allowed = {"devices"} if sweep_resume else {"devices", "total_steps"}
+    given = {k: v for k, v in vars(args).items() if k in FIELDS}
+    bad = sorted(set(given) - allowed) + (["config"] if args.config else [])
+    if bad:
+        names = ", ".join("--" + b.replace("_", "-") for b in bad)
+        ok = ", ".join("--" + a.replace("_", "-") for a in sorted(allowed))
+        raise ConfigError(f"--resume continues the stored config of {args.resume}; {names} cannot be changed "
+                          f"there (allowed beside --resume: {ok})")
+    return given
+
+
+def extended(cfg: Config, total_steps: int) -> Config:
+    """``cfg`` with a larger frame budget, for ``--resume DIR --total-steps N``. Only a constant
+    learning rate gives the same training as a run started with the larger budget (the linear
+    schedule decays over ``total_steps``), so other schedules are refused."""
+    if total_steps == cfg.total_steps:
+        return cfg
+    if total_steps < cfg.total_steps:
+        raise ConfigError(f"--total-steps {total_steps} on --resume: a run can only be extended "
+                          f"(its budget is {cfg.total_steps})")
+    if cfg.lr_schedule != "constant":
+        raise ConfigError(f"--total-steps on --resume: this run's lr_schedule is {cfg.lr_schedule!r}, which decays "
+                          f"over its total_steps ({cfg.total_steps}); only runs with lr_schedule 'constant' "
+                          "can be extended")
+    return cfg.replace(total_steps=total_steps)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -102,13 +134,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         cfg, args = resolve(argv)
         sweep_resume = bool(args.resume) and (Path(args.resume) / "sweep.json").exists()
+        if args.resume:
+            given = resume_options(args, sweep_resume)
         if args.resume and not sweep_resume:
             from jaxrl_gen.rundir import RunDir
 
             # the stored config, on the devices of this machine (a run may move between machines)
             devices = cfg.devices
             cfg, _ = RunDir(args.resume).read_config()
+            from jaxrl_gen.config import build
+
             cfg = cfg.replace(devices=devices)
+            cfg = extended(cfg, build({k: v for k, v in given.items() if k == "total_steps"}, cfg).total_steps)
+            from jaxrl_gen.algos.registry import validate
+
+            validate(cfg)
     except (ConfigError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
