@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
-# The RIDE chapter's GPU pass (one lease): short learning runs of several methods on one task (the
-# seeds of a method side by side in one program), each capped by SECONDS (SIGTERM: the run finishes its
-# chunk, writes metrics and a checkpoint, exits); with BENCH=1 first the explore bench (where the time
+# The RIDE chapter's GPU pass (one lease): short learning runs of several methods on one or more tasks
+# (the seeds of a method side by side in one program), each capped by SECONDS (SIGTERM: the run finishes
+# its chunk, writes metrics and a checkpoint, exits); with BENCH=1 first the explore bench (where the time
 # of the thesis's RIDE setup goes); with PARALLEL=1 the methods run at the same time as separate
 # processes sharing the GPU (each one's memory grows on demand), which fills a GPU that one small
-# program leaves idle between kernels. Run directories come back as $OUT/ride_runs.tgz.
+# program leaves idle between kernels. Run directories and each run's log (runs/logs/) come back as
+# $OUT/ride_runs.tgz, beside gpu.txt, gpu_util.log and ride_runs.log: the device tool returns at most 8
+# files from $OUT, so nothing per run is written there.
 # Usage on the device: bash experiments/ride_gpu.sh [SECONDS] [CONFIG[,CONFIG...]] [METHOD...]
 #   defaults: 150 s, experiments/ride/ppo-MultiRoom-N7-S4.toml, ride none; every method runs on every
 #   config (with PARALLEL=1 all config x method runs at once); extra run flags in RUN_ARGS;
@@ -28,8 +30,9 @@ run_one() {  # CONFIG METHOD
   else
     set -- "$1" "$2" --config "$1" --bonus "$2" --num-seeds 3 --out "runs/gpu-$task-$2" ${RUN_ARGS:-}
   fi
-  timeout -s TERM -k 60 "$cap" python3 -m jaxrl_gen.run "${@:3}" --no-progress > "$OUT/run_$task-$2.log" 2>&1
-  echo "=== $task +$2 done $(date +%T): $(tail -2 "$OUT/run_$task-$2.log" | tr '\n' ' ')" | tee -a "$OUT/ride_runs.log"
+  mkdir -p runs/logs
+  timeout -s TERM -k 60 "$cap" python3 -m jaxrl_gen.run "${@:3}" --no-progress >> "runs/logs/run_$task-$2.log" 2>&1
+  echo "=== $task +$2 done $(date +%T): $(tail -2 "runs/logs/run_$task-$2.log" | tr '\n' ' ')" | tee -a "$OUT/ride_runs.log"
 }
 if [ "${PARALLEL:-0}" = 1 ]; then
   export XLA_PYTHON_CLIENT_PREALLOCATE=false
