@@ -134,20 +134,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         cfg, args = resolve(argv)
         sweep_resume = bool(args.resume) and (Path(args.resume) / "sweep.json").exists()
-        if args.resume:
-            given = resume_options(args, sweep_resume)
+        given = resume_options(args, sweep_resume) if args.resume else {}
         if args.resume and not sweep_resume:
+            from jaxrl_gen.algos.registry import validate
+            from jaxrl_gen.config import build
             from jaxrl_gen.rundir import RunDir
 
             # the stored config, on the devices of this machine (a run may move between machines)
             devices = cfg.devices
             cfg, _ = RunDir(args.resume).read_config()
-            from jaxrl_gen.config import build
-
             cfg = cfg.replace(devices=devices)
             cfg = extended(cfg, build({k: v for k, v in given.items() if k == "total_steps"}, cfg).total_steps)
-            from jaxrl_gen.algos.registry import validate
-
             validate(cfg)
     except (ConfigError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
