@@ -97,7 +97,8 @@ def train_run(cfg: Config, run_dir: str | Path | None = None, resume: bool = Fal
     With ``resume``, the state is restored from the directory's checkpoint and training continues
     from the chunk after it; metrics logged after that checkpoint are dropped and recomputed, so a
     resumed run's metrics equal an uninterrupted run's. A larger ``cfg.total_steps`` than the stored
-    one extends the run (constant learning rate only; checked by ``run.extended``). ``stop_after_chunks`` stops early (tests).
+    one extends the run (constant learning rate only; checked by ``run.extended``).
+    ``stop_after_chunks`` stops early (tests).
     """
     t_start = time.time()
     rd = RunDir(run_dir or cfg.out or default_run_dir(cfg))

@@ -97,13 +97,13 @@ def resolve(argv: Sequence[str] | None = None) -> tuple[Config, argparse.Namespa
     return cfg, args
 
 
-def resume_options(args: argparse.Namespace, sweep_resume: bool) -> dict[str, Any]:
-    """The config options given beside ``--resume``: a resumed run keeps its stored config, so only
-    ``--devices`` (this machine's) and, for a single run, ``--total-steps`` (a longer budget) may be
-    given; anything else would be silently ignored, so it is an error."""
+def resume_options(args: argparse.Namespace, sweep_resume: bool) -> set[str]:
+    """The names of the config options given beside ``--resume``: a resumed run keeps its stored
+    config, so only ``--devices`` (this machine's) and, for a single run, ``--total-steps`` (a longer
+    budget) may be given; anything else would be silently ignored, so it is an error."""
     allowed = {"devices"} if sweep_resume else {"devices", "total_steps"}
-    given = {k: v for k, v in vars(args).items() if k in FIELDS}
-    bad = sorted(set(given) - allowed) + (["config"] if args.config else [])
+    given = {k for k in vars(args) if k in FIELDS}
+    bad = sorted(given - allowed) + (["config"] if args.config else [])
     if bad:
         names = ", ".join("--" + b.replace("_", "-") for b in bad)
         ok = ", ".join("--" + a.replace("_", "-") for a in sorted(allowed))
@@ -134,17 +134,16 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         cfg, args = resolve(argv)
         sweep_resume = bool(args.resume) and (Path(args.resume) / "sweep.json").exists()
-        given = resume_options(args, sweep_resume) if args.resume else {}
+        given = resume_options(args, sweep_resume) if args.resume else set()
         if args.resume and not sweep_resume:
             from jaxrl_gen.algos.registry import validate
-            from jaxrl_gen.config import build
             from jaxrl_gen.rundir import RunDir
 
-            # the stored config, on the devices of this machine (a run may move between machines)
-            devices = cfg.devices
-            cfg, _ = RunDir(args.resume).read_config()
-            cfg = cfg.replace(devices=devices)
-            cfg = extended(cfg, build({k: v for k, v in given.items() if k == "total_steps"}, cfg).total_steps)
+            # the stored config, on the devices of this machine (a run may move between machines),
+            # with the budget given on the command line (already parsed into cfg by resolve)
+            stored, _ = RunDir(args.resume).read_config()
+            total = cfg.total_steps if "total_steps" in given else stored.total_steps
+            cfg = extended(stored.replace(devices=cfg.devices), total)
             validate(cfg)
     except (ConfigError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
