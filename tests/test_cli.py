@@ -11,6 +11,7 @@ from pathlib import Path
 import pytest
 from conftest import TINY, tiny
 
+from jaxrl_gen.config import ConfigError
 from jaxrl_gen.launch import train_run
 from jaxrl_gen.run import main
 
@@ -181,5 +182,8 @@ def test_resume_with_larger_total_steps_extends_a_finished_run(tmp_path):
     assert json.loads((tmp_path / "short" / "config.json").read_text())["config"]["total_steps"] == 4 * 8 * 8
     for extra in (["--total-steps", "32"], ["--lr", "0.1"]):
         assert main(["--resume", str(tmp_path / "short"), *extra]) == 2
-    train_run(cfg.replace(lr_schedule="linear"), tmp_path / "lin", progress=False)
+    lin = cfg.replace(lr_schedule="linear")
+    train_run(lin, tmp_path / "lin", progress=False)
     assert main(["--resume", str(tmp_path / "lin"), "--total-steps", str(4 * 8 * 8)]) == 2
+    with pytest.raises(ConfigError, match="lr_schedule"):  # the Python entry point refuses it too
+        train_run(lin.replace(total_steps=4 * 8 * 8), tmp_path / "lin", resume=True, progress=False)

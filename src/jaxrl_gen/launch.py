@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxrl_gen.algos.core import Trainer, batch_hparams, run_keys
-from jaxrl_gen.config import Config, HParams
+from jaxrl_gen.config import Config, ConfigError, HParams
 from jaxrl_gen.plots import learning_curve
 from jaxrl_gen.rundir import RunDir, chunk_rows
 
@@ -89,6 +89,22 @@ def _mean(rows: list[dict[str, Any]], key: str) -> float:
     return float(np.mean(vals)) if vals else float("nan")
 
 
+def extended(cfg: Config, total_steps: int) -> Config:
+    """``cfg`` with a larger frame budget, for ``--resume DIR --total-steps N`` (and ``train_run(..., resume=True)``). Only a constant
+    learning rate gives the same training as a run started with the larger budget (the linear
+    schedule decays over ``total_steps``), so other schedules are refused."""
+    if total_steps == cfg.total_steps:
+        return cfg
+    if total_steps < cfg.total_steps:
+        raise ConfigError(f"--total-steps {total_steps} on --resume: a run can only be extended "
+                          f"(its budget is {cfg.total_steps})")
+    if cfg.lr_schedule != "constant":
+        raise ConfigError(f"--total-steps on --resume: this run's lr_schedule is {cfg.lr_schedule!r}, which decays "
+                          f"over its total_steps ({cfg.total_steps}); only runs with lr_schedule 'constant' "
+                          "can be extended")
+    return cfg.replace(total_steps=total_steps)
+
+
 def train_run(cfg: Config, run_dir: str | Path | None = None, resume: bool = False, progress: bool = True,
               hparams: HParams | None = None, run_info: list[dict[str, Any]] | None = None,
               stop_after_chunks: int | None = None) -> Summary:
@@ -97,11 +113,15 @@ def train_run(cfg: Config, run_dir: str | Path | None = None, resume: bool = Fal
     With ``resume``, the state is restored from the directory's checkpoint and training continues
     from the chunk after it; metrics logged after that checkpoint are dropped and recomputed, so a
     resumed run's metrics equal an uninterrupted run's. A larger ``cfg.total_steps`` than the stored
-    one extends the run (constant learning rate only; checked by ``run.extended``).
+    one extends the run (constant learning rate only: ``extended`` refuses the rest before compiling).
     ``stop_after_chunks`` stops early (tests).
     """
     t_start = time.time()
     rd = RunDir(run_dir or cfg.out or default_run_dir(cfg))
+    if resume:
+        if not rd.has_checkpoint():
+            raise FileNotFoundError(f"{rd.path}: no checkpoint to resume from")
+        extended(rd.read_config()[0], cfg.total_steps)
     trainer = Trainer(cfg)
     hp = batch_hparams(cfg) if hparams is None else hparams
     n_runs = int(jax.tree_util.tree_leaves(hp)[0].shape[0])
@@ -117,13 +137,11 @@ def train_run(cfg: Config, run_dir: str | Path | None = None, resume: bool = Fal
     state = trainer.init(keys, hp)
     start_chunk = 0
     if resume:
-        if not rd.has_checkpoint():
-            raise FileNotFoundError(f"{rd.path}: no checkpoint to resume from")
         state, meta = rd.load_checkpoint(state)
         start_chunk = int(meta["next_chunk"])
         rd.truncate_metrics(start_chunk * cfg.log_every)
         stored, extra = rd.read_config()
-        if stored.total_steps != cfg.total_steps:  # extended (run.extended): later resumes keep the new budget
+        if stored.total_steps != cfg.total_steps:  # extended: later resumes keep the new budget
             rd.write_config(stored.replace(total_steps=cfg.total_steps), {**extra, "num_updates": trainer.num_updates})
     else:
         rd.write_config(cfg, {"runs": run_info, "train_levels": vars(trainer.train_levels),

@@ -112,22 +112,6 @@ def resume_options(args: argparse.Namespace, sweep_resume: bool) -> set[str]:
     return given
 
 
-def extended(cfg: Config, total_steps: int) -> Config:
-    """``cfg`` with a larger frame budget, for ``--resume DIR --total-steps N``. Only a constant
-    learning rate gives the same training as a run started with the larger budget (the linear
-    schedule decays over ``total_steps``), so other schedules are refused."""
-    if total_steps == cfg.total_steps:
-        return cfg
-    if total_steps < cfg.total_steps:
-        raise ConfigError(f"--total-steps {total_steps} on --resume: a run can only be extended "
-                          f"(its budget is {cfg.total_steps})")
-    if cfg.lr_schedule != "constant":
-        raise ConfigError(f"--total-steps on --resume: this run's lr_schedule is {cfg.lr_schedule!r}, which decays "
-                          f"over its total_steps ({cfg.total_steps}); only runs with lr_schedule 'constant' "
-                          "can be extended")
-    return cfg.replace(total_steps=total_steps)
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     from pathlib import Path
 
@@ -137,6 +121,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         given = resume_options(args, sweep_resume) if args.resume else set()
         if args.resume and not sweep_resume:
             from jaxrl_gen.algos.registry import validate
+            from jaxrl_gen.launch import extended
             from jaxrl_gen.rundir import RunDir
 
             # the stored config, on the devices of this machine (a run may move between machines),
