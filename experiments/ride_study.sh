@@ -8,7 +8,9 @@
 # have written so far into $OUT: one runs_<task>.tgz per task (no checkpoints), logs.tgz (each run's
 # log and progress.log: every 20 s, GPU utilisation and memory and each run's env_steps), gpu.txt.
 # Usage on the device: bash experiments/ride_study.sh SECONDS [CONFIG:METHOD ...]
-#   a CONFIG:METHOD whose run directory exists is left alone (already started by an earlier call);
+#   the specs start in order, at most MAX_RUNNING (default: all) at a time, from a detached launcher
+#   that goes on across calls: give them to the first call only (a later call may add new ones);
+#   a CONFIG:METHOD whose run directory exists is left alone;
 #   STOP=1: SIGTERM every run at SECONDS-60 (each finishes its chunk, writes metrics and a checkpoint).
 #   RUN_ARGS: extra flags for the runs started by this call; NO_WHEELS=1: use the installed packages.
 set -uo pipefail
@@ -26,20 +28,28 @@ if [ ! -d "$S/src" ]; then
     done" >> "$S/progress.log" 2>&1 < /dev/null &
 fi
 export PYTHONPATH=$S/site:$S/src PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_PREALLOCATE=false
-for spec in "$@"; do
-  cfg=${spec%%:*}; method=${spec#*:}; task=$(basename "$cfg" .toml); task=${task#ppo-}
-  dir=$S/runs/$task-$method
-  [ -e "$dir" ] && continue
-  echo "$(date +%T) start $task-$method" >> "$S/progress.log"
-  # shellcheck disable=SC2086
-  setsid nohup python3 -m jaxrl_gen.run --config "$cfg" --bonus "$method" --num-seeds 3 --log-every 20 \
-    --checkpoint-every 25 --no-progress --out "$dir" ${RUN_ARGS:-} > "$S/runs/logs/$task-$method.log" 2>&1 < /dev/null &
-done
-running() { pgrep -f "jaxrl_gen.run .*--out $S/runs/" > /dev/null; }
+runs() { pgrep -fc "jaxrl_gen.run .*--out $S/runs/"; }
+if [ "$cap" = __launch ]; then  # detached launcher: the specs in order, at most MAX_RUNNING at a time
+  for spec in "$@"; do
+    cfg=${spec%%:*}; method=${spec#*:}; task=$(basename "$cfg" .toml); task=${task#ppo-}
+    dir=$S/runs/$task-$method
+    [ -e "$dir" ] && continue
+    while [ "$(runs)" -ge "${MAX_RUNNING:-99}" ]; do sleep 5; done
+    echo "$(date +%T) start $task-$method" >> "$S/progress.log"
+    # shellcheck disable=SC2086
+    setsid nohup python3 -m jaxrl_gen.run --config "$cfg" --bonus "$method" --num-seeds 3 --log-every 20 \
+      --checkpoint-every 25 --no-progress --out "$dir" ${RUN_ARGS:-} > "$S/runs/logs/$task-$method.log" 2>&1 < /dev/null &
+    sleep 2
+  done
+  exit 0
+fi
+[ $# -gt 0 ] && setsid nohup bash "$0" __launch "$@" > /dev/null 2>&1 < /dev/null &
+running() { [ "$(runs)" -gt 0 ] || pgrep -f "ride_study.sh __launch" > /dev/null; }
 stop_at=$(( t0 + cap - ${STOP:-0} * 60 ))
 sleep 30
 while running && [ "$(date +%s)" -lt "$stop_at" ]; do sleep 5; done
 if [ "${STOP:-0}" = 1 ]; then
+  pkill -f "ride_study.sh __launch"
   pkill -TERM -f "jaxrl_gen.run .*--out $S/runs/"
   while running && [ "$(date +%s)" -lt $(( t0 + cap )) ]; do sleep 2; done
 fi
