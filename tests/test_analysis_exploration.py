@@ -147,6 +147,30 @@ def test_frames_to_threshold_per_seed_on_known_rows():
     assert t3["frames"] == {0: 400, 1: None, 2: 100}
 
 
+def test_run_summary_counts_goal_reaches_windows_distinct_states_and_last_evals():
+    """Successes are success x episodes per log, binned by frames; distinct states are
+    episode-weighted means per sixth of the frames; the last logged evaluation per seed is kept."""
+    nan = float("nan")
+    rows = [  # 600 frames, 2 seeds; log i at env_steps 100 * (i + 1)
+        {"env_steps": 100, "run": 0, "train/success": 0.5, "train/episodes": 4, "ride/distinct_states": 10.0},
+        {"env_steps": 100, "run": 1, "train/success": nan, "train/episodes": 0, "ride/distinct_states": nan},
+        {"env_steps": 200, "run": 0, "train/success": 0.0, "train/episodes": 2, "ride/distinct_states": 30.0,
+         "eval_train/success": 0.25, "eval_test/success": 0.0},
+        {"env_steps": 400, "run": 1, "train/success": 1.0, "train/episodes": 3, "ride/distinct_states": 20.0},
+        {"env_steps": 600, "run": 0, "train/success": 0.25, "train/episodes": 4, "ride/distinct_states": 40.0,
+         "eval_train/success": 0.5, "eval_test/success": 0.75},
+        {"env_steps": 600, "run": 1, "train/success": 0.0, "train/episodes": 4, "ride/distinct_states": 60.0},
+    ]
+    s = A.run_summary(rows, windows=3)
+    assert s["frames_per_seed"] == 600 and s["seeds"] == 2 and s["episodes"] == 17
+    assert s["successes"] == 6 and s["per_window"] == [2, 3, 1] and s["per_seed"] == [3, 3]
+    # first sixth (frames 1-100): 10; middle (301-400): 20; last (501-600): (40*4 + 60*4) / 8 = 50
+    assert s["distinct_states"] == [10.0, 20.0, 50.0]
+    assert s["last_eval"] == [[0.5, 0.75], [None, None]]
+    with pytest.raises(ValueError, match="no metrics"):
+        A.run_summary([])
+
+
 def test_rolling_mean_over_the_last_episodes_weights_logs_by_their_episode_counts():
     # run 0: one lucky episode first (success 1 of 1), then 0 of 4, then 4 of 4
     rows = [{"env_steps": 100 * (i + 1), "run": 0, "m": v, "train/episodes": n}

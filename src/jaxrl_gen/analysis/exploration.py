@@ -51,6 +51,15 @@ and, where the runs log it, a second panel with the distinct states per episode
 logged points first; ``--episodes E`` instead takes the thesis's rolling mean over each seed's last
 ``E`` finished episodes (logs weighted by ``train/episodes``, no point before the first ``E``). A directory literally named ``curves`` must be passed as ``./curves``.
 
+What sparse-reward runs did, as one markdown table::
+
+    python -m jaxrl_gen.analysis.exploration summary RUN_DIR [RUN_DIR ...] [--labels A B ...] [--windows 8]
+
+prints per directory the frames per seed, goal reaches over all training episodes (in ``--windows``
+equal spans of frames, and per seed), distinct states per episode early / midway / late, and each
+seed's last evaluation success (:func:`run_summary`). Directories named ``curves`` or ``summary``
+must be passed as ``./curves``, ``./summary``.
+
 :func:`analyse` and :func:`learning_curves` are the same as functions; ``analyse`` returns the
 recorded arrays (``[T, E]`` per step, ``[E]`` per episode) with the tables.
 """
@@ -590,6 +599,66 @@ def frames_to(rows: list[dict[str, Any]], key: str, threshold: float, smooth: in
     return out
 
 
+def _num(v: Any) -> float | None:
+    return None if v is None or (isinstance(v, float) and math.isnan(v)) else float(v)
+
+
+def run_summary(rows: list[dict[str, Any]], windows: int = 8) -> dict[str, Any]:
+    """What a sparse-reward run did, from its metrics rows (all seeds of setting 0 together): frames
+    per seed, goal reaches (``train/success`` x ``train/episodes`` summed) over all training episodes,
+    in ``windows`` equal spans of frames and per seed, the mean distinct states per finished episode
+    (the bonus's ``*/distinct_states``, weighted by episodes) in the first, middle and last sixth of
+    the frames, and each seed's last evaluation success on training and held-out levels."""
+    rows = [r for r in rows if r.get("setting", 0) == 0]
+    if not rows:
+        raise ValueError("no metrics rows")
+    frames = max(r["env_steps"] for r in rows)
+    seeds = sorted({r.get("run", 0) for r in rows})
+    span = frames / windows
+    hits = np.zeros(windows)
+    per_seed_hits = {s: 0.0 for s in seeds}
+    episodes = 0.0
+    dkey = next((k for r in rows[:50] for k in r if k.endswith("/distinct_states")), None)
+    dist = np.zeros((3, 2))  # first / middle / last sixth: (sum of episode-weighted values, episodes)
+    last_eval: dict[int, list[Any]] = {s: [None, None] for s in seeds}
+    for r in sorted(rows, key=lambda r: r["env_steps"]):
+        n = _num(r.get("train/episodes")) or 0.0
+        episodes += n
+        succ = _num(r.get("train/success"))
+        if n and succ is not None:
+            hits[min(int((r["env_steps"] - 1) // span), windows - 1)] += succ * n
+            per_seed_hits[r.get("run", 0)] += succ * n
+        d = _num(r.get(dkey)) if dkey else None
+        sixth = int(6 * (r["env_steps"] - 1) // frames)
+        if d is not None and n and sixth in (0, 3, 5):
+            dist[(0, 3, 5).index(sixth)] += (d * n, n)
+        for i, k in enumerate(("eval_train/success", "eval_test/success")):
+            if _num(r.get(k)) is not None:
+                last_eval[r.get("run", 0)][i] = float(r[k])
+    return {"frames_per_seed": int(frames), "seeds": len(seeds), "successes": int(round(hits.sum())),
+            "episodes": int(round(episodes)), "per_window": [int(round(h)) for h in hits],
+            "per_seed": [int(round(per_seed_hits[s])) for s in seeds],
+            "distinct_states": [float(a / b) if b else None for a, b in dist], "last_eval": list(last_eval.values())}
+
+
+def summary_markdown(run_dirs: Sequence[str | Path], labels: Sequence[str] | None = None, windows: int = 8) -> str:
+    """A markdown table of :func:`run_summary` per run directory."""
+    if labels is not None and len(labels) != len(run_dirs):
+        raise ValueError(f"{len(labels)} labels for {len(run_dirs)} run directories")
+    lines = ["| run | frames per seed | successes / training episodes (all seeds) | successes per "
+             f"1/{windows} of the frames | per seed | distinct states per episode, first / middle / last "
+             "sixth | last eval success, train / held-out levels (per seed) |", "|---|---:|---|---|---|---|---|"]
+    for i, d in enumerate(run_dirs):
+        d = Path(d)
+        s = run_summary(_metrics(d), windows)
+        lab = labels[i] if labels else d.name
+        dist = " / ".join("—" if v is None else f"{v:.0f}" for v in s["distinct_states"])
+        ev = ", ".join("/".join("—" if v is None else f"{v:.2f}" for v in e) for e in s["last_eval"])
+        lines.append(f"| {lab} | {s['frames_per_seed'] / 1e6:.2f}M | {s['successes']:,} / {s['episodes']:,} | "
+                     f"{', '.join(map(str, s['per_window']))} | {', '.join(map(str, s['per_seed']))} | {dist} | {ev} |")
+    return "\n".join(lines) + "\n"
+
+
 def _smoothing(smooth: int, episodes: int) -> str:
     if episodes > 0:
         return f"each seed's rolling mean over its last {episodes} episodes"
@@ -719,9 +788,23 @@ def _curves_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _summary_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m jaxrl_gen.analysis.exploration summary",
+                                description="A markdown table of goal reaches, distinct states and evaluations "
+                                            "per run directory.")
+    p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
+    p.add_argument("--labels", nargs="+", help="one label per run directory (default: its name)")
+    p.add_argument("--windows", type=int, default=8, help="equal spans of frames to count successes in")
+    return p
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
+        if argv and argv[0] == "summary":
+            a = _summary_parser().parse_args(argv[1:])
+            print(summary_markdown(a.run_dirs, a.labels, max(1, a.windows)), end="")
+            return 0
         if argv and argv[0] == "curves":
             a = _curves_parser().parse_args(argv[1:])
             res = learning_curves(a.run_dirs, a.out, a.metric, a.labels, max(1, a.smooth), a.threshold,
