@@ -90,9 +90,10 @@ def _mean(rows: list[dict[str, Any]], key: str) -> float:
 
 
 def extended(cfg: Config, total_steps: int) -> Config:
-    """``cfg`` with a larger frame budget, for ``--resume DIR --total-steps N`` (and ``train_run(..., resume=True)``). Only a constant
-    learning rate gives the same training as a run started with the larger budget (the linear
-    schedule decays over ``total_steps``), so other schedules are refused."""
+    """``cfg`` with a larger frame budget, for ``--resume DIR --total-steps N`` and
+    ``train_run(..., resume=True)``. Only a constant learning rate gives the same training as a run
+    started with the larger budget (the linear schedule decays over ``total_steps``), so other
+    schedules are refused."""
     if total_steps == cfg.total_steps:
         return cfg
     if total_steps < cfg.total_steps:
@@ -121,7 +122,8 @@ def train_run(cfg: Config, run_dir: str | Path | None = None, resume: bool = Fal
     if resume:
         if not rd.has_checkpoint():
             raise FileNotFoundError(f"{rd.path}: no checkpoint to resume from")
-        extended(rd.read_config()[0], cfg.total_steps)
+        stored, extra = rd.read_config()
+        extended(stored, cfg.total_steps)
     trainer = Trainer(cfg)
     hp = batch_hparams(cfg) if hparams is None else hparams
     n_runs = int(jax.tree_util.tree_leaves(hp)[0].shape[0])
@@ -140,7 +142,6 @@ def train_run(cfg: Config, run_dir: str | Path | None = None, resume: bool = Fal
         state, meta = rd.load_checkpoint(state)
         start_chunk = int(meta["next_chunk"])
         rd.truncate_metrics(start_chunk * cfg.log_every)
-        stored, extra = rd.read_config()
         if stored.total_steps != cfg.total_steps:  # extended: later resumes keep the new budget
             rd.write_config(stored.replace(total_steps=cfg.total_steps), {**extra, "num_updates": trainer.num_updates})
     else:

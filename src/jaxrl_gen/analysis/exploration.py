@@ -523,6 +523,11 @@ def _metrics(path: Path) -> list[dict[str, Any]]:
     return read_metrics(path)
 
 
+def _num(v: Any) -> float | None:
+    """``v`` as a float, or None where it was not logged (None or NaN)."""
+    return None if v is None or (isinstance(v, float) and math.isnan(v)) else float(v)
+
+
 def per_seed(rows: list[dict[str, Any]], key: str, smooth: int = 1,
              episodes: int = 0) -> dict[Any, dict[Any, tuple[np.ndarray, np.ndarray]]]:
     """``{setting: {run: (env_steps, values)}}``: metric ``key`` of each run (seed), sorted by
@@ -535,7 +540,7 @@ def per_seed(rows: list[dict[str, Any]], key: str, smooth: int = 1,
     by: dict[Any, dict[Any, list[tuple[int, float, float]]]] = {}
     for r in rows:
         v = r.get(key)
-        logged = v is not None and not (isinstance(v, float) and math.isnan(v))
+        logged = _num(v) is not None
         if episodes > 0 and key in r and "train/episodes" in r:
             # a log without finished episodes keeps the rolling mean where it was
             n = float(r["train/episodes"] or 0.0) if logged else 0.0
@@ -599,10 +604,6 @@ def frames_to(rows: list[dict[str, Any]], key: str, threshold: float, smooth: in
     return out
 
 
-def _num(v: Any) -> float | None:
-    return None if v is None or (isinstance(v, float) and math.isnan(v)) else float(v)
-
-
 def run_summary(rows: list[dict[str, Any]], windows: int = 8) -> dict[str, Any]:
     """What a sparse-reward run did, from its metrics rows (all seeds of setting 0 together): frames
     per seed, goal reaches (``train/success`` x ``train/episodes`` summed) over all training episodes,
@@ -633,8 +634,9 @@ def run_summary(rows: list[dict[str, Any]], windows: int = 8) -> dict[str, Any]:
         if d is not None and n and sixth in (0, 3, 5):
             dist[(0, 3, 5).index(sixth)] += (d * n, n)
         for i, k in enumerate(("eval_train/success", "eval_test/success")):
-            if _num(r.get(k)) is not None:
-                last_eval[r.get("run", 0)][i] = float(r[k])
+            v = _num(r.get(k))
+            if v is not None:
+                last_eval[r.get("run", 0)][i] = v
     return {"frames_per_seed": int(frames), "seeds": len(seeds), "successes": int(round(hits.sum())),
             "episodes": int(round(episodes)), "per_window": [int(round(h)) for h in hits],
             "per_seed": [int(round(per_seed_hits[s])) for s in seeds],
