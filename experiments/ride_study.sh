@@ -6,7 +6,8 @@
 # they import live in $STUDY (outside the repo, so the next call's working-tree sync leaves them alone).
 # Each call watches until SECONDS have passed (or every run has ended), then packs what the runs
 # have written so far into $OUT: one runs_<task>.tgz per task (no checkpoints), logs.tgz (each run's
-# log and progress.log: every 20 s, GPU utilisation and memory and each run's env_steps), gpu.txt.
+# log and progress.log: every 20 s, GPU utilisation and memory and each run's env_steps), gpu.txt;
+# it also packs every PACK_EVERY s (default 60) while it waits, so a call cut off early still brings them back.
 # Usage on the device: bash experiments/ride_study.sh SECONDS [CONFIG:METHOD ...]
 #   the specs start in order, at most MAX_RUNNING (default: all) at a time, from a detached launcher
 #   that goes on across calls: give them to the first call only (a later call may add new ones);
@@ -45,19 +46,28 @@ if [ "$cap" = __launch ]; then  # detached launcher: the specs in order, at most
 fi
 [ $# -gt 0 ] && setsid nohup bash "$0" __launch "$@" > /dev/null 2>&1 < /dev/null &
 running() { [ "$(runs)" -gt 0 ] || pgrep -f "ride_study.sh __launch" > /dev/null; }
+pack() {  # what the runs have written so far, into $OUT; each tgz written aside, then renamed
+  cp "$S/gpu.txt" "$OUT/"
+  for d in "$S"/runs/*/; do
+    n=$(basename "$d"); [ "$n" = logs ] && continue; echo "${n%-*}"
+  done | sort -u | while read -r task; do
+    tar czf "$OUT/.runs_$task.tgz" -C "$S/runs" --exclude=checkpoint $(cd "$S/runs" && ls -d "$task"-*) \
+      && mv "$OUT/.runs_$task.tgz" "$OUT/runs_$task.tgz"
+  done
+  tar czf "$OUT/.logs.tgz" -C "$S" progress.log runs/logs && mv "$OUT/.logs.tgz" "$OUT/logs.tgz"
+}
 stop_at=$(( t0 + cap - ${STOP:-0} * 60 ))
 sleep 30
-while running && [ "$(date +%s)" -lt "$stop_at" ]; do sleep 5; done
+last=$(date +%s)
+while running && [ "$(date +%s)" -lt "$stop_at" ]; do
+  sleep 5
+  # every PACK_EVERY s (default 60), so a call cut off by the device's limit still brings back most
+  [ $(( $(date +%s) - last )) -ge "${PACK_EVERY:-60}" ] && { pack; last=$(date +%s); }
+done
 if [ "${STOP:-0}" = 1 ]; then
   pkill -f "ride_study.sh __launch"
   pkill -TERM -f "jaxrl_gen.run .*--out $S/runs/"
   while running && [ "$(date +%s)" -lt $(( t0 + cap )) ]; do sleep 2; done
 fi
-cp "$S/gpu.txt" "$OUT/"
-for d in "$S"/runs/*/; do
-  n=$(basename "$d"); [ "$n" = logs ] && continue; echo "${n%-*}"
-done | sort -u | while read -r task; do
-  tar czf "$OUT/runs_$task.tgz" -C "$S/runs" --exclude=checkpoint $(cd "$S/runs" && ls -d "$task"-*)
-done
-tar czf "$OUT/logs.tgz" -C "$S" progress.log runs/logs
+pack
 tail -n 12 "$S/progress.log"
