@@ -82,32 +82,48 @@ def test_episodic_counts_match_a_dict_reference(recorded):
         assert int(np.asarray(done).sum()) >= 4  # episodes did end (and the tables were cleared)
 
 
-def test_lifetime_counts_match_a_bucket_dict_reference(recorded):
+def test_lifetime_counts_match_a_direct_mapped_reference(recorded):
+    """A dict of bucket -> (tag, count), where a visit by another state evicts the bucket's state."""
     enc, keys, done = recorded[0]
-    bits = 12  # small on purpose: some states share buckets
+    bits = 7  # small on purpose: states share buckets, evict each other and come back
     table = X.global_init(bits)
     visit = jax.jit(X.global_visit)
-    ref_counts, ref_tags, states_of = defaultdict(int), {}, defaultdict(set)
-    exact, seen, clashes = defaultdict(int), [], 0
+    ref: dict[int, tuple[int, int]] = {}
+    exact, seen, clashes, evicted_back = defaultdict(int), [], 0, 0
     for t in range(done.shape[0]):
         table, n, clash = visit(table, keys[t])
         k = np.asarray(keys[t])
         buckets = (k[:, 0] >> (32 - bits)).astype(np.int64)
-        before = dict(ref_tags)
+        before = dict(ref)
+        for b in set(buckets.tolist()):
+            tags = [int(tag) for bb, tag in zip(buckets, k[:, 1]) if bb == b]
+            tag0, c0 = before.get(b, (0, 0))
+            hit = c0 == 0 or all(tag == tag0 for tag in tags)
+            ref[b] = (max(tags + [tag0]) if hit else max(tags), (c0 if hit else 0) + len(tags))
         for i, (b, tag) in enumerate(zip(buckets, k[:, 1])):
-            ref_counts[b] += 1
-            ref_tags[b] = tag
-            exact[enc[t, i].tobytes()] += 1
-            states_of[b].add(enc[t, i].tobytes())
-        for i, (b, tag) in enumerate(zip(buckets, k[:, 1])):
-            assert int(n[i]) == ref_counts[b]
-            assert bool(clash[i]) == (b in before and before[b] != tag)
+            e = enc[t, i].tobytes()
+            exact[e] += 1
+            assert int(n[i]) == ref[b][1]
+            assert bool(clash[i]) == (b in before and before[b][1] > 0 and before[b][0] != tag)
             clashes += bool(clash[i])
-            seen.append((b, enc[t, i].tobytes(), int(n[i]), exact[enc[t, i].tobytes()]))
-    # a bucket holding one state counts it exactly; shared buckets are what collision_rate reports
-    assert all(n == e for b, _, n, e in seen if len(states_of[b]) == 1)
-    shared = sum(len(states_of[b]) > 1 for b, *_ in seen)
-    assert (clashes > 0) == (shared > 0)
+            evicted_back += bool(clash[i]) and exact[e] > 1
+            alone = len({int(x) for bb, x in zip(buckets, k[:, 1]) if bb == b}) == 1
+            seen.append((int(n[i]), exact[e], alone))
+    assert clashes > 0 and evicted_back > 0  # the reference's eviction path was exercised
+    # a count never includes another state's visits, but for two states in one bucket in one step
+    assert all(n <= e for n, e, alone in seen if alone)
+    assert np.mean([n == e for n, e, _ in seen]) > 0.5
+
+
+def test_lifetime_mask_leaves_the_table_alone():
+    keys = jnp.array([[5 << 28, 1], [5 << 28, 2], [9 << 28, 3]], jnp.uint32)
+    table = X.global_init(4)
+    t1, n, _ = X.global_visit(table, keys, jnp.array([True, False, True]))
+    t2, m, _ = X.global_visit(table, keys[jnp.array([0, 2])])
+    assert np.array_equal(t1["counts"], t2["counts"]) and np.array_equal(t1["tags"], t2["tags"])
+    assert np.asarray(n)[[0, 2]].tolist() == np.asarray(m).tolist() == [1, 1]
+    t3, n3, c3 = X.global_visit(t1, keys[1:2])  # another state in bucket 5: evicts, counts from 1
+    assert int(n3[0]) == 1 and bool(c3[0]) and int(t3["tags"][5]) == 2
 
 
 def test_episodic_counts_by_hand():

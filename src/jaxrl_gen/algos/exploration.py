@@ -27,9 +27,10 @@ differences), so a pair collides with probability <= 2^-50 — over a 1e8-frame 
 states per episode that is an expected < 1e-4 wrong episodic counts. Episodic counts are exact up
 to that: a per-env table of the episode's distinct keys (``max_steps + 1`` rows), cleared when the
 episode ends; an episode's first state is not counted (the original counts it in the previous
-episode's dictionary). Training-lifetime counts (``count``) use a table of ``2^count_table_bits``
-buckets; states sharing a bucket share a count, and the module reports the measured rate
-(``count/collision_rate``: steps whose bucket last held a different state).
+episode's dictionary). Training-lifetime counts (``count``) use a direct-mapped table of ``2^count_table_bits``
+buckets: a state that lands in a bucket holding another evicts it and counts from 1, and the
+module reports how often that happens (``count/collision_rate``: steps whose bucket held a
+different state).
 
 Traced coefficients (``--coefs``): ``fwd_coef``, ``inv_coef``, ``rnd_coef``, ``int_lr`` (1e-4),
 ``int_max_grad_norm`` (40). Deliberate difference from the original: at an episode's end ``s'``
@@ -134,20 +135,34 @@ def bucket_of(keys: jax.Array, size: int) -> jax.Array:
     return (keys[:, 0] >> (32 - bits)).astype(jnp.int32) if bits else jnp.zeros(keys.shape[0], jnp.int32)
 
 
-def global_visit(table: dict[str, jax.Array], keys: jax.Array) -> tuple[dict[str, jax.Array], jax.Array, jax.Array]:
-    """Count visits of ``keys`` ``[N, 2]`` in the training-lifetime table (bucket = top bits of the
-    first hash, tag = the second); returns the table, each key's count after this step's visits
-    (visits of the same bucket in one step all count) and whether its bucket held another state."""
-    bucket = bucket_of(keys, table["counts"].shape[0])
-    old_c, old_t = table["counts"][bucket], table["tags"][bucket]
+def global_visit(table: dict[str, jax.Array], keys: jax.Array,
+                 mask: jax.Array | None = None) -> tuple[dict[str, jax.Array], jax.Array, jax.Array]:
+    """Count visits of ``keys`` ``[N, 2]`` in the training-lifetime table, a direct-mapped cache:
+    bucket = top bits of the first hash, tag = the second. A bucket holds one state; a visit by
+    another state evicts it and its count restarts, so a count is never another state's (an
+    evicted state that comes back counts from 1 again: on procedurally generated levels, where
+    nearly every state is new, that errs toward the original's exact count of 1, where shared
+    counts would grow without bound and starve the bonus). Visits of one bucket in one step all
+    count; if they are of different states the bucket keeps the largest tag (rare; deterministic).
+    Returns the table, each key's count after this step's visits, and whether its bucket held
+    another state (``count/collision_rate``). Keys where ``mask`` is False leave the table alone."""
+    size = table["counts"].shape[0]
+    bucket = bucket_of(keys, size)
+    if mask is not None:
+        bucket = jnp.where(mask, bucket, size)  # out of range: dropped by the scatters below
+    old_c = table["counts"].at[bucket].get(mode="fill", fill_value=0)
+    old_t = table["tags"].at[bucket].get(mode="fill", fill_value=0)
     clash = (old_c > 0) & (old_t != keys[:, 1])
-    # both scatters take the old entries as inputs (`old_c >= 0` always holds, XLA cannot know it),
-    # so XLA reads them before updating the tables in place; when only `clash` used them, XLA fused
-    # the reads into a later consumer and copied both whole tables every step (3x slower at 2^22)
-    fresh = old_c >= 0
-    counts = table["counts"].at[bucket].add(fresh.astype(jnp.int32))
-    tags = table["tags"].at[bucket].set(jnp.where(fresh, keys[:, 1], old_t))
-    return {"counts": counts, "tags": tags}, counts[bucket], clash
+    # every scatter takes the old entries as inputs, so XLA reads them before updating the tables in
+    # place; min/max resolve several visits of one bucket in one step the same way on every backend
+    counts = table["counts"].at[bucket].min(jnp.where(clash, 0, old_c), mode="drop")
+    counts = counts.at[bucket].add(1, mode="drop")
+    tags = table["tags"].at[bucket].min(jnp.where(clash, jnp.uint32(0), old_t), mode="drop")
+    tags = tags.at[bucket].max(keys[:, 1], mode="drop")
+    n = counts.at[bucket].get(mode="fill", fill_value=0)
+    if mask is not None:
+        clash = clash & mask
+    return {"counts": counts, "tags": tags}, n, clash
 
 
 # ------------------------------------------------------------------------- networks

@@ -126,14 +126,6 @@ def _where_env(live: jax.Array, new: jax.Array, old: jax.Array) -> jax.Array:
     return jnp.where(live.reshape(live.shape + (1,) * (new.ndim - 1)), new, old)
 
 
-def _unvisit(table: dict[str, jax.Array], keys: jax.Array, mask: jax.Array) -> dict[str, jax.Array]:
-    """Take the visits of ``keys`` where ``mask`` back out of a lifetime table (the buckets of
-    :func:`~jaxrl_gen.algos.exploration.global_visit`); tags, used only for the collision rate,
-    are left as they are."""
-    bucket = X.bucket_of(keys, table["counts"].shape[0])
-    return {**table, "counts": table["counts"].at[bucket].add(-mask.astype(jnp.int32))}
-
-
 def _keep_finished(module: Any, new: Any, old: Any, live: jax.Array, tr: Transition) -> Any:
     """Episodic state after a step: per-env entries change only for live episodes; a shared
     lifetime table (``count``) keeps the live episodes' visits only."""
@@ -141,7 +133,8 @@ def _keep_finished(module: Any, new: Any, old: Any, live: jax.Array, tr: Transit
     if isinstance(new, dict) and "lifetime" in new:
         rest = {k: v for k, v in new.items() if k != "lifetime"}
         out = _keep_finished(module, rest, {k: v for k, v in old.items() if k != "lifetime"}, live, tr)
-        out["lifetime"] = _unvisit(new["lifetime"], module.key_fn(tr.next_env_state, tr.next_obs), ~live)
+        keys = module.key_fn(tr.next_env_state, tr.next_obs)
+        out["lifetime"] = X.global_visit(old["lifetime"], keys, live)[0]
         return out
     return jax.tree_util.tree_map(
         lambda a, b: _where_env(live, a, b) if a.ndim >= 1 and a.shape[0] == n else a, new, old)
