@@ -95,11 +95,13 @@ def test_lifetime_counts_match_a_direct_mapped_reference(recorded):
         k = np.asarray(keys[t])
         buckets = (k[:, 0] >> (32 - bits)).astype(np.int64)
         before = dict(ref)
-        for b in set(buckets.tolist()):
-            tags = [int(tag) for bb, tag in zip(buckets, k[:, 1]) if bb == b]
+        tags_of = defaultdict(list)
+        for b, tag in zip(buckets, k[:, 1]):
+            tags_of[b].append(int(tag))
+        for b, tags in tags_of.items():
             tag0, c0 = before.get(b, (0, 0))
             hit = c0 == 0 or all(tag == tag0 for tag in tags)
-            ref[b] = (max(tags + [tag0]) if hit else max(tags), (c0 if hit else 0) + len(tags))
+            ref[b] = (max(tags), (c0 if hit else 0) + len(tags))
         for i, (b, tag) in enumerate(zip(buckets, k[:, 1])):
             e = enc[t, i].tobytes()
             exact[e] += 1
@@ -107,8 +109,7 @@ def test_lifetime_counts_match_a_direct_mapped_reference(recorded):
             assert bool(clash[i]) == (b in before and before[b][1] > 0 and before[b][0] != tag)
             clashes += bool(clash[i])
             evicted_back += bool(clash[i]) and exact[e] > 1
-            alone = len({int(x) for bb, x in zip(buckets, k[:, 1]) if bb == b}) == 1
-            seen.append((int(n[i]), exact[e], alone))
+            seen.append((int(n[i]), exact[e], len(set(tags_of[b])) == 1))
     assert clashes > 0 and evicted_back > 0  # the reference's eviction path was exercised
     # a count never includes another state's visits, but for two states in one bucket in one step
     assert all(n <= e for n, e, alone in seen if alone)

@@ -152,7 +152,7 @@ def global_visit(table: dict[str, jax.Array], keys: jax.Array,
         bucket = jnp.where(mask, bucket, size)  # out of range: dropped by the scatters below
     old_c = table["counts"].at[bucket].get(mode="fill", fill_value=0)
     old_t = table["tags"].at[bucket].get(mode="fill", fill_value=0)
-    clash = (old_c > 0) & (old_t != keys[:, 1])
+    clash = (old_c > 0) & (old_t != keys[:, 1])  # False where masked: the fill reads count 0
     # every scatter takes the old entries as inputs, so XLA reads them before updating the tables in
     # place; min/max resolve several visits of one bucket in one step the same way on every backend
     counts = table["counts"].at[bucket].min(jnp.where(clash, 0, old_c), mode="drop")
@@ -160,8 +160,6 @@ def global_visit(table: dict[str, jax.Array], keys: jax.Array,
     tags = table["tags"].at[bucket].min(jnp.where(clash, jnp.uint32(0), old_t), mode="drop")
     tags = tags.at[bucket].max(keys[:, 1], mode="drop")
     n = counts.at[bucket].get(mode="fill", fill_value=0)
-    if mask is not None:
-        clash = clash & mask
     return {"counts": counts, "tags": tags}, n, clash
 
 
