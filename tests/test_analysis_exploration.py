@@ -167,8 +167,14 @@ def test_run_summary_counts_goal_reaches_windows_distinct_states_and_last_evals(
     # first sixth (frames 1-100): 10; middle (301-400): 20; last (501-600): (40*4 + 60*4) / 8 = 50
     assert s["distinct_states"] == [10.0, 20.0, 50.0]
     assert s["last_eval"] == [[0.5, 0.75], [None, None]]
+    # a common span of 300 frames: the rows past it are dropped, the windows are 100 frames each
+    c = A.run_summary(rows, windows=3, frames=300)
+    assert c["frames_per_seed"] == 200 and c["per_window"] == [2, 0, 0] and c["episodes"] == 6
+    assert c["distinct_states"] == [None, 30.0, None]  # sixths of 300: 1-50, 151-200, 251-300
     with pytest.raises(ValueError, match="no metrics"):
         A.run_summary([])
+    with pytest.raises(ValueError, match="at or before 50 frames"):
+        A.run_summary(rows, frames=50)
 
 
 def test_rolling_mean_over_the_last_episodes_weights_logs_by_their_episode_counts():

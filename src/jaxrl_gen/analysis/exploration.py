@@ -53,10 +53,10 @@ logged points first; ``--episodes E`` instead takes the thesis's rolling mean ov
 
 What sparse-reward runs did, as one markdown table::
 
-    python -m jaxrl_gen.analysis.exploration summary RUN_DIR [RUN_DIR ...] [--labels A B ...] [--windows 8]
+    python -m jaxrl_gen.analysis.exploration summary RUN_DIR [RUN_DIR ...] [--labels A B ...] [--windows 8] [--frames F]
 
 prints per directory the frames per seed, goal reaches over all training episodes (in ``--windows``
-equal spans of frames, and per seed), distinct states per episode early / midway / late, and each
+equal spans of frames, or of the first ``--frames`` per seed, and per seed), distinct states per episode early / midway / late, and each
 seed's last evaluation success (:func:`run_summary`). Directories named ``curves`` or ``summary``
 must be passed as ``./curves``, ``./summary``.
 
@@ -597,16 +597,23 @@ def frames_to(rows: list[dict[str, Any]], key: str, threshold: float, smooth: in
     return out
 
 
-def run_summary(rows: list[dict[str, Any]], windows: int = 8) -> dict[str, Any]:
+def run_summary(rows: list[dict[str, Any]], windows: int = 8, frames: int | None = None) -> dict[str, Any]:
     """What a sparse-reward run did, from its metrics rows (all seeds of setting 0 together): frames
     per seed, goal reaches (``train/success`` x ``train/episodes`` summed) over all training episodes,
     in ``windows`` equal spans of frames and per seed, the mean distinct states per finished episode
     (the bonus's ``*/distinct_states``, weighted by episodes) in the first, middle and last sixth of
-    the frames, and each seed's last evaluation success on training and held-out levels."""
+    the frames, and each seed's last evaluation success on training and held-out levels.
+    ``frames`` fixes the span (rows past it are dropped) so that runs of different lengths are
+    counted in the same windows; by default it is the run's own last ``env_steps``."""
     rows = [r for r in rows if r.get("setting", 0) == 0]
+    if frames is not None:
+        if frames <= 0:
+            raise ValueError(f"frames must be positive, got {frames}")
+        rows = [r for r in rows if r["env_steps"] <= frames]
     if not rows:
-        raise ValueError("no metrics rows")
-    frames = max(r["env_steps"] for r in rows)
+        raise ValueError("no metrics rows" + (f" at or before {frames:,} frames" if frames is not None else ""))
+    seen = max(r["env_steps"] for r in rows)
+    frames = frames or seen
     seeds = sorted({r.get("run", 0) for r in rows})
     span = frames / windows
     hits = np.zeros(windows)
@@ -630,14 +637,15 @@ def run_summary(rows: list[dict[str, Any]], windows: int = 8) -> dict[str, Any]:
             v = _num(r.get(k))
             if v is not None:
                 last_eval[r.get("run", 0)][i] = v
-    return {"frames_per_seed": int(frames), "seeds": len(seeds), "successes": int(round(hits.sum())),
+    return {"frames_per_seed": int(seen), "seeds": len(seeds), "successes": int(round(hits.sum())),
             "episodes": int(round(episodes)), "per_window": [int(round(h)) for h in hits],
             "per_seed": [int(round(per_seed_hits[s])) for s in seeds],
             "distinct_states": [float(a / b) if b else None for a, b in dist], "last_eval": list(last_eval.values())}
 
 
-def summary_markdown(run_dirs: Sequence[str | Path], labels: Sequence[str] | None = None, windows: int = 8) -> str:
-    """A markdown table of :func:`run_summary` per run directory."""
+def summary_markdown(run_dirs: Sequence[str | Path], labels: Sequence[str] | None = None, windows: int = 8,
+                     frames: int | None = None) -> str:
+    """A markdown table of :func:`run_summary` per run directory (``frames``: a common span)."""
     if labels is not None and len(labels) != len(run_dirs):
         raise ValueError(f"{len(labels)} labels for {len(run_dirs)} run directories")
     lines = ["| run | frames per seed | successes / training episodes (all seeds) | successes per "
@@ -645,7 +653,7 @@ def summary_markdown(run_dirs: Sequence[str | Path], labels: Sequence[str] | Non
              "sixth | last eval success, train / held-out levels (per seed) |", "|---|---:|---|---|---|---|---|"]
     for i, d in enumerate(run_dirs):
         d = Path(d)
-        s = run_summary(_metrics(d), windows)
+        s = run_summary(_metrics(d), windows, frames)
         lab = labels[i] if labels else d.name
         dist = " / ".join("—" if v is None else f"{v:.0f}" for v in s["distinct_states"])
         ev = ", ".join("/".join("—" if v is None else f"{v:.2f}" for v in e) for e in s["last_eval"])
@@ -790,6 +798,8 @@ def _summary_parser() -> argparse.ArgumentParser:
     p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
     p.add_argument("--labels", nargs="+", help="one label per run directory (default: its name)")
     p.add_argument("--windows", type=int, default=8, help="equal spans of frames to count successes in")
+    p.add_argument("--frames", type=int, help="count every run over its first FRAMES frames per seed (the same "
+                                              "windows for runs of different lengths; default: each run's own)")
     return p
 
 
@@ -798,7 +808,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if argv and argv[0] == "summary":
             a = _summary_parser().parse_args(argv[1:])
-            print(summary_markdown(a.run_dirs, a.labels, max(1, a.windows)), end="")
+            print(summary_markdown(a.run_dirs, a.labels, max(1, a.windows), a.frames), end="")
             return 0
         if argv and argv[0] == "curves":
             a = _curves_parser().parse_args(argv[1:])
