@@ -9,25 +9,15 @@ DIR holds ``metrics.jsonl`` or ``metrics.jsonl.gz``. Per window, a cell is the m
 from __future__ import annotations
 
 import argparse
-import gzip
-import json
-from pathlib import Path
 from typing import Any
+
+from jaxrl_gen.rundir import read_metrics
 
 EDGES = [0, 166_667, 333_333, 500_000, 666_667, 1_000_000, 1_333_333, 1_666_667, 2_000_000]
 
 
-def _rows(d: Path) -> list[dict[str, Any]]:
-    for name, op in (("metrics.jsonl", open), ("metrics.jsonl.gz", gzip.open)):
-        if (d / name).exists():
-            with op(d / name, "rt") as f:
-                return [json.loads(line) for line in f if line.strip()]
-    raise FileNotFoundError(f"no metrics.jsonl(.gz) in {d}")
-
-
-def _cell(rows: list[dict[str, Any]], lo: int, hi: int) -> str:
-    w = [r for r in rows if lo < r["env_steps"] <= hi and r.get("setting", 0) == 0]
-    key = next((k for r in w for k in r if k.endswith("/distinct_states")), None)
+def _cell(rows: list[dict[str, Any]], key: str | None, lo: int, hi: int) -> str:
+    w = [r for r in rows if lo < r["env_steps"] <= hi]
     d = [r[key] for r in w if key and r.get(key) is not None]
     hits = sum(r["train/success"] * r["train/episodes"] for r in w
                if r.get("train/success") is not None and r.get("train/episodes"))
@@ -48,8 +38,11 @@ def main() -> None:
         if "=" not in spec:
             p.error(f"{spec!r}: expected LABEL=DIR")
         label, d = spec.split("=", 1)
-        rows = _rows(Path(d))
-        print(f"| {label} | " + " | ".join(_cell(rows, lo, hi) for lo, hi in spans) + " |")
+        rows = [r for r in read_metrics(d) if r.get("setting", 0) == 0]
+        if not rows:
+            p.error(f"{d}: no metrics.jsonl(.gz) rows")
+        key = next((k for r in rows for k in r if k.endswith("/distinct_states")), None)
+        print(f"| {label} | " + " | ".join(_cell(rows, key, lo, hi) for lo, hi in spans) + " |")
 
 
 if __name__ == "__main__":

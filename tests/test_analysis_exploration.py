@@ -177,6 +177,24 @@ def test_run_summary_counts_goal_reaches_windows_distinct_states_and_last_evals(
         A.run_summary(rows, frames=50)
 
 
+def test_read_metrics_falls_back_to_the_gzipped_results_copy_but_a_live_run_dir_does_not(tmp_path):
+    """Results folders keep ``metrics.jsonl.gz``: the readers take it where ``metrics.jsonl`` is absent
+    (a cut last line still drops only itself); a live run directory reads its own file only."""
+    import gzip
+
+    from jaxrl_gen.rundir import RunDir, read_metrics
+
+    rows = [{"update": 0, "env_steps": 8}, {"update": 1, "env_steps": 16}]
+    text = "".join(json.dumps(r) + "\n" for r in rows)
+    (tmp_path / "metrics.jsonl.gz").write_bytes(gzip.compress((text + '{"upd').encode()))
+    assert read_metrics(tmp_path) == rows and A._metrics(tmp_path) == rows
+    assert RunDir(tmp_path).read_metrics() == []
+    (tmp_path / "metrics.jsonl").write_text(json.dumps(rows[0]) + "\n")
+    assert read_metrics(tmp_path) == rows[:1] == RunDir(tmp_path).read_metrics()
+    with pytest.raises(FileNotFoundError, match="metrics.jsonl.gz"):
+        A._metrics(tmp_path / "none")
+
+
 def test_rolling_mean_over_the_last_episodes_weights_logs_by_their_episode_counts():
     # run 0: one lucky episode first (success 1 of 1), then 0 of 4, then 4 of 4
     rows = [{"env_steps": 100 * (i + 1), "run": 0, "m": v, "train/episodes": n}

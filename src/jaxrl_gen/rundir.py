@@ -12,6 +12,7 @@ Layout::
 
 from __future__ import annotations
 
+import gzip
 import json
 import math
 import os
@@ -40,12 +41,20 @@ def _atomic_write(path: Path, data: bytes) -> None:
 
 
 def read_metrics(run_dir: str | Path) -> list[dict[str, Any]]:
-    """The rows of ``run_dir/metrics.jsonl`` (``[]`` if there is none), without creating anything."""
+    """The rows of ``run_dir/metrics.jsonl``, or of ``metrics.jsonl.gz`` where only that is there (how
+    ``experiments/results/`` keeps finished runs); ``[]`` if there is neither. Creates nothing."""
     path = Path(run_dir) / "metrics.jsonl"
+    if not path.exists() and path.with_name("metrics.jsonl.gz").exists():
+        return _read_jsonl(path.with_name("metrics.jsonl.gz"))
+    return _read_jsonl(path)
+
+
+def _read_jsonl(path: Path) -> list[dict[str, Any]]:
     if not path.exists():
         return []
+    text = gzip.decompress(path.read_bytes()).decode() if path.suffix == ".gz" else path.read_text()
     rows = []
-    for line in path.read_text().splitlines():
+    for line in text.splitlines():
         try:
             rows.append(json.loads(line))
         except json.JSONDecodeError:
@@ -84,7 +93,8 @@ class RunDir:
             os.fsync(f.fileno())
 
     def read_metrics(self) -> list[dict[str, Any]]:
-        return read_metrics(self.path)
+        """This live run's rows (``metrics.jsonl`` only: a resume rewrites that file)."""
+        return _read_jsonl(self.metrics_path)
 
     def truncate_metrics(self, before_update: int) -> None:
         """Keep only rows of updates ``< before_update`` (those covered by the checkpoint)."""

@@ -511,8 +511,8 @@ def analyse(run_dir: str | Path, run: int = 0, level: int = 0, episodes: int = 1
 def _metrics(path: Path) -> list[dict[str, Any]]:
     from jaxrl_gen.rundir import read_metrics
 
-    if not (path / "metrics.jsonl").exists():
-        raise FileNotFoundError(f"{path}: no metrics.jsonl")
+    if not any((path / n).exists() for n in ("metrics.jsonl", "metrics.jsonl.gz")):
+        raise FileNotFoundError(f"{path}: no metrics.jsonl or metrics.jsonl.gz")
     return read_metrics(path)
 
 
