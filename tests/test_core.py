@@ -171,6 +171,68 @@ def test_intrinsic_module_episodic_state_reward_and_own_update():
     assert not _same(s.params, s0.params), "the bonus must change learning"
 
 
+class ScaledStepBonus(EpisodeStepBonus):
+    """The same bonus times 7: a bonus whose raw scale differs and nothing else."""
+
+    def reward(self, state, traj):
+        return 7.0 * super().reward(state, traj)
+
+
+def _train_with(bonus, **kw):
+    cfg = tiny(env_options={"max_steps": 5}, **kw)
+    return _train(Trainer(cfg, Algorithm("bonus", intrinsic=(bonus,))), cfg)
+
+
+def test_bonus_norm_intrinsic_removes_the_bonus_scale():
+    s1, m1, _ = _train_with(EpisodeStepBonus(), int_coef=0.5, bonus_norm="intrinsic")
+    s7, m7, _ = _train_with(ScaledStepBonus(), int_coef=0.5, bonus_norm="intrinsic")
+    np.testing.assert_allclose(m7["bonus_norm/return_std"], 7 * m1["bonus_norm/return_std"], rtol=1e-4)
+    for a, b in zip(leaves(s1.params), leaves(s7.params)):
+        np.testing.assert_allclose(a, b, rtol=1e-3, atol=1e-5)
+    r1, _, _ = _train_with(EpisodeStepBonus(), int_coef=0.5)
+    r7, _, _ = _train_with(ScaledStepBonus(), int_coef=0.5)
+    assert not np.allclose(leaves(r1.params)[0], leaves(r7.params)[0], atol=1e-4), "raw bonuses must differ"
+
+
+def test_bonus_norm_total_sees_only_the_coefficient_ratio():
+    s1, m1, _ = _train_with(EpisodeStepBonus(), ext_coef=1.0, int_coef=0.1, bonus_norm="total")
+    s5, m5, _ = _train_with(EpisodeStepBonus(), ext_coef=5.0, int_coef=0.5, bonus_norm="total")
+    np.testing.assert_allclose(m5["bonus_norm/return_std"], 5 * m1["bonus_norm/return_std"], rtol=1e-4)
+    for a, b in zip(leaves(s1.params), leaves(s5.params)):
+        np.testing.assert_allclose(a, b, rtol=1e-3, atol=1e-5)
+
+
+def test_return_normalize_matches_a_numpy_discounted_return():
+    cfg = tiny()
+    state = jax.tree_util.tree_map(lambda x: x[0], Trainer(cfg).init(run_keys(cfg), batch_hparams(cfg)))
+    rng = np.random.default_rng(0)
+    r = rng.random((6, cfg.num_envs)).astype(np.float32)
+    done = rng.random((6, cfg.num_envs)) < 0.3
+    for d in (done, None):
+        out, s = Trainer._return_normalize(state, jnp.asarray(r), None if d is None else jnp.asarray(d), 0.9)
+        acc, rets = np.zeros(cfg.num_envs), []
+        for t in range(6):
+            acc = 0.9 * acc + r[t]
+            rets.append(acc)
+            if d is not None:
+                acc = np.where(d[t], 0.0, acc)
+        rets = np.stack(rets)
+        np.testing.assert_allclose(s.mix_acc, acc, rtol=1e-5)
+        np.testing.assert_allclose(out, r / rets.std(), rtol=1e-3)
+
+
+def test_bonus_norm_bad_combinations_are_rejected():
+    from jaxrl_gen.algos.registry import validate
+    from jaxrl_gen.config import ConfigError
+
+    with pytest.raises(ConfigError, match="reward_norm=false"):
+        validate(tiny(bonus_norm="total", reward_norm=True))
+    with pytest.raises(ConfigError, match="needs an intrinsic reward.*ride"):
+        Trainer(tiny(bonus_norm="intrinsic"))
+    with pytest.raises(ConfigError, match="none, intrinsic, total"):
+        validate(tiny(bonus_norm="rnd"))
+
+
 # ---------------------------------------------------------------- (c) observation transforms
 def test_obs_transform_applies_inside_loss_only():
     calls = []

@@ -76,6 +76,10 @@ class Config:
     norm_adv: bool = _f(True, "normalise advantages over the rollout")
     obs_norm: bool = _f(False, "normalise observations with running statistics")
     reward_norm: bool = _f(False, "divide rewards by the running std of the discounted return")
+    bonus_norm: str = _f("none", "before each update, divide the intrinsic reward by the running std of its "
+                         "non-episodic discounted return (intrinsic, as RND), or the summed reward by that of its "
+                         "discounted return (total: then only the ratio ext_coef / int_coef matters); none = raw",
+                         choices=("none", "intrinsic", "total"))
     reward_clip: float = _f(0.0, "clip the summed (extrinsic + intrinsic) reward to [-c, c]; 0 = off")
     obs_transform: str = _f("none", "observation transform applied inside the loss (data augmentation)")
     optimizer: str = _f("adam", "optimiser", choices=("adam", "rmsprop"))

@@ -26,7 +26,7 @@ LAYOUTS = ("auto", "runs", "envs")
 AXIS = "d"
 
 #: TrainState fields whose axis after the runs axis is the env axis
-ENV_FIELDS = ("env_state", "obs", "carry", "reset", "episodic", "ret_acc")
+ENV_FIELDS = ("env_state", "obs", "carry", "reset", "episodic", "ret_acc", "mix_acc")
 
 
 def choose_layout(layout: str, num_devices: int, num_runs: int, num_envs: int) -> str:

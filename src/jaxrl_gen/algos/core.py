@@ -29,7 +29,7 @@ from flax import struct
 
 from jaxrl_gen.algos.advantages import gae, vtrace
 from jaxrl_gen.algos.plugins import OBS_TRANSFORMS, IntrinsicReward, LossContext, LossTerm, Transition
-from jaxrl_gen.config import Config, HParams
+from jaxrl_gen.config import BONUSES, Config, ConfigError, HParams
 from jaxrl_gen.envs.registry import get_preset, make
 from jaxrl_gen.envs.spaces import Box
 from jaxrl_gen.envs.wrappers import PooledVecEnv, vec_env
@@ -95,6 +95,8 @@ class TrainState:
     obs_stats: RunningStats
     ret_stats: RunningStats
     ret_acc: jax.Array
+    mix_stats: RunningStats
+    mix_acc: jax.Array
     key: jax.Array
     update: jax.Array
 
@@ -132,6 +134,9 @@ class Trainer:
 
             self.algo = dataclasses.replace(
                 self.algo, intrinsic=(*self.algo.intrinsic, *build_bonus(cfg, self.env, self.env_params)))
+        if cfg.bonus_norm == "intrinsic" and not self.algo.intrinsic:
+            raise ConfigError(f"bonus_norm='intrinsic' needs an intrinsic reward: set bonus to one of "
+                              f"{', '.join(b for b in BONUSES if b != 'none')}")
         preset = get_preset(cfg.env)
         self.train_levels = preset.train_levels(
             None if cfg.num_levels < 0 else cfg.num_levels, None if cfg.start_level < 0 else cfg.start_level
@@ -206,7 +211,8 @@ class Trainer:
             params=params, opt_state={g: opt.init(p) for g, p in params.items()}, terms=terms, intr=intr,
             env_state=env_state, obs=obs, carry=self.net.initial_carry(self.cfg.num_envs),
             reset=jnp.ones(self.cfg.num_envs, bool), episodic=episodic, obs_stats=obs_stats,
-            ret_stats=RunningStats.create(()), ret_acc=jnp.zeros(self.cfg.num_envs), key=k_run,
+            ret_stats=RunningStats.create(()), ret_acc=jnp.zeros(self.cfg.num_envs),
+            mix_stats=RunningStats.create(()), mix_acc=jnp.zeros(self.cfg.num_envs), key=k_run,
             update=jnp.zeros((), jnp.int32),
         )
 
@@ -494,18 +500,43 @@ class Trainer:
         )
         return state.replace(params=params, opt_state=opt_state, terms=terms), jax.tree_util.tree_map(jnp.mean, metrics)
 
+    @staticmethod
+    def _return_normalize(state: TrainState, reward: jax.Array, done: jax.Array | None, gamma: jax.Array):
+        """``reward [T, N]`` divided by the running std of its discounted return, accumulated across
+        rollouts in ``mix_acc``: reset at episode ends when ``done`` is given, never reset (RND's
+        non-episodic intrinsic return) when it is ``None``."""
+
+        def step(acc, x):
+            r, d = x
+            acc = acc * gamma + r
+            return jnp.where(d, 0.0, acc), acc
+
+        done = jnp.zeros(reward.shape, bool) if done is None else done
+        acc, returns = jax.lax.scan(step, state.mix_acc, (reward, done))
+        stats = state.mix_stats.update(returns.reshape(-1))
+        return reward / jnp.sqrt(stats.var + 1e-8), state.replace(mix_stats=stats, mix_acc=acc)
+
     def update_step(self, state: TrainState, hp: HParams, update: jax.Array):
         """One update of one run. ``update`` is the (unbatched) update index."""
         state, traj = self._rollout(state, hp)
         key, k_phase, k_intr = jax.random.split(state.key, 3)
         state = state.replace(key=key)
-        reward = hp.ext_coef * traj["reward"]
         metrics: dict[str, jax.Array] = {}
         int_reward = {}
+        r_int_sum = jnp.zeros_like(traj["reward"])
         for m in self.algo.intrinsic:
             r_int = int_reward[m.name] = m.reward(state.intr[m.name], traj)
-            reward = reward + hp.int_coef * r_int
+            r_int_sum = r_int_sum + r_int
             metrics[f"{m.name}/reward"] = r_int.mean()
+        norm = self.cfg.bonus_norm
+        if norm == "intrinsic":
+            r_int_sum, state = self._return_normalize(state, r_int_sum, None, hp.gamma)
+            metrics["bonus_norm/return_std"] = jnp.sqrt(state.mix_stats.var)
+        reward = hp.ext_coef * traj["reward"] + hp.int_coef * r_int_sum
+        if norm == "total":
+            reward, state = self._return_normalize(state, reward, traj["done"], hp.gamma)
+            reward = jnp.clip(reward, -10.0, 10.0)
+            metrics["bonus_norm/return_std"] = jnp.sqrt(state.mix_stats.var)
         if self.cfg.reward_clip > 0:
             reward = jnp.clip(reward, -self.cfg.reward_clip, self.cfg.reward_clip)
         traj = {**traj, "reward": reward, "int_reward": int_reward}

@@ -85,6 +85,9 @@ def validate(cfg: Config) -> None:
     if cfg.level_pool > 0 and cfg.reset_ratio > 1:
         raise ConfigError(f"set one of reset_ratio > 1 (optimistic reset) or level_pool > 0 (levels generated "
                           f"per rollout), not both: got reset_ratio={cfg.reset_ratio}, level_pool={cfg.level_pool}")
+    if cfg.bonus_norm == "total" and cfg.reward_norm:
+        raise ConfigError("bonus_norm='total' normalises the summed reward, extrinsic part included; "
+                          "set reward_norm=false with it (or use bonus_norm='intrinsic')")
     if cfg.eval_steps < 0:
         raise ConfigError(f"option 'eval_steps' must be >= 0, got {cfg.eval_steps}")
     if any(h < 1 for h in cfg.hidden):
