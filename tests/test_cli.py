@@ -9,6 +9,7 @@ import time
 from pathlib import Path
 
 import pytest
+from flax import serialization
 from conftest import TINY, tiny
 
 from jaxrl_gen.config import ConfigError
@@ -90,6 +91,11 @@ def test_run_dir_and_resume_reproduce_uninterrupted_run(tmp_path):
     # a partial, later chunk's rows left by a crash are recomputed on resume
     with open(tmp_path / "part" / "metrics.jsonl", "a") as f:
         f.write(json.dumps({"update": 99, "env_steps": 0, "run": 0}) + "\n{broken")
+    # a checkpoint from before a TrainState field existed resumes, with that field freshly initialised
+    ckpt = tmp_path / "part" / "checkpoint" / "state.msgpack"
+    saved = serialization.msgpack_restore(ckpt.read_bytes())
+    del saved["mix_stats"], saved["mix_acc"]
+    ckpt.write_bytes(serialization.msgpack_serialize(saved))
     resumed = train_run(cfg, tmp_path / "part", resume=True, progress=False)
     assert not resumed.interrupted
     a, b = _rows(tmp_path / "full"), _rows(tmp_path / "part")

@@ -111,9 +111,14 @@ class RunDir:
         return (self.path / "checkpoint" / "meta.json").exists()
 
     def load_checkpoint(self, template: Any) -> tuple[Any, dict[str, Any]]:
+        """The saved state in ``template``'s structure. Top-level fields that a newer version added
+        (absent from an older checkpoint) keep the template's (freshly initialised) values."""
         meta = json.loads((self.path / "checkpoint" / "meta.json").read_text())
-        raw = (self.path / "checkpoint" / "state.msgpack").read_bytes()
-        return serialization.from_bytes(template, raw), meta
+        saved = serialization.msgpack_restore((self.path / "checkpoint" / "state.msgpack").read_bytes())
+        fresh = serialization.to_state_dict(template)
+        if isinstance(saved, dict) and isinstance(fresh, dict):
+            saved = {**{k: v for k, v in fresh.items() if k not in saved}, **saved}
+        return serialization.from_state_dict(template, saved), meta
 
 
 def chunk_rows(metrics: dict[str, np.ndarray], evals: dict[str, np.ndarray], start_update: int,
