@@ -80,6 +80,10 @@ class RunningStats:
     def normalize(self, x: jax.Array) -> jax.Array:
         return jnp.clip((x - self.mean) / jnp.sqrt(self.var + 1e-8), -10.0, 10.0)
 
+    def scale(self, x: jax.Array) -> jax.Array:
+        """``x`` divided by the running std, not centred (reward scaling by the return's std)."""
+        return x / jnp.sqrt(self.var + 1e-8)
+
 
 @struct.dataclass
 class TrainState:
@@ -273,7 +277,7 @@ class Trainer:
             # baselines-style reward scaling: running std of the discounted return
             ret_acc = s.ret_acc * hp.gamma + reward
             ret_stats = s.ret_stats.update(ret_acc) if cfg.reward_norm else s.ret_stats
-            r_train = jnp.clip(reward / jnp.sqrt(ret_stats.var + 1e-8), -10, 10) if cfg.reward_norm else reward
+            r_train = jnp.clip(ret_stats.scale(reward), -10, 10) if cfg.reward_norm else reward
             episodic, feats = dict(s.episodic), {}
             tr = Transition(s.obs, action, final_obs, done, obs, env_state, info["final_state"])
             for m in self.algo.intrinsic:
@@ -514,7 +518,7 @@ class Trainer:
         done = jnp.zeros(reward.shape, bool) if done is None else done
         acc, returns = jax.lax.scan(step, state.mix_acc, (reward, done))
         stats = state.mix_stats.update(returns.reshape(-1))
-        return reward / jnp.sqrt(stats.var + 1e-8), state.replace(mix_stats=stats, mix_acc=acc)
+        return stats.scale(reward), state.replace(mix_stats=stats, mix_acc=acc)
 
     def update_step(self, state: TrainState, hp: HParams, update: jax.Array):
         """One update of one run. ``update`` is the (unbatched) update index."""
@@ -531,11 +535,13 @@ class Trainer:
         norm = self.cfg.bonus_norm
         if norm == "intrinsic":
             r_int_sum, state = self._return_normalize(state, r_int_sum, None, hp.gamma)
-            metrics["bonus_norm/return_std"] = jnp.sqrt(state.mix_stats.var)
-        reward = hp.ext_coef * traj["reward"] + hp.int_coef * r_int_sum
+        reward = hp.ext_coef * traj["reward"]
+        if self.algo.intrinsic:
+            reward = reward + hp.int_coef * r_int_sum
         if norm == "total":
             reward, state = self._return_normalize(state, reward, traj["done"], hp.gamma)
             reward = jnp.clip(reward, -10.0, 10.0)
+        if norm != "none":
             metrics["bonus_norm/return_std"] = jnp.sqrt(state.mix_stats.var)
         if self.cfg.reward_clip > 0:
             reward = jnp.clip(reward, -self.cfg.reward_clip, self.cfg.reward_clip)
