@@ -110,6 +110,34 @@ def test_two_layers_differ_from_one_and_compose_two_cells():
         np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
 
 
+@pytest.mark.parametrize("cell,layers,separate", [("lstm", 2, True), ("gru", 1, False), ("lstm", 1, False)])
+def test_sequence_apply_equals_scanned_steps(cell, layers, separate):
+    """``apply(..., sequence=True)`` (torso and heads batched over T * n, only the core scanned) gives
+    the one-step call scanned over time: outputs, final carry and gradients, with resets mid-sequence."""
+    net = _net(cell, layers, separate=separate)
+    params = net.init(jax.random.PRNGKey(0), OBS)
+    T, n = 6, 2
+    obs = jax.random.normal(jax.random.PRNGKey(3), (T, n, 5))
+    reset = jnp.zeros((T, n), bool).at[2, 0].set(True).at[4, 1].set(True)
+    carry0 = _bumped(net.initial_carry(n))
+
+    def stepped(p):
+        def step(c, x):
+            return net.apply(p, c, *x)
+        return jax.lax.scan(step, carry0, (obs, reset))
+
+    def batched(p):
+        return net.apply(p, carry0, obs, reset, sequence=True)
+
+    (c1, o1), (c2, o2) = stepped(params), batched(params)
+    assert o2.value.shape == (T, n) and o2.dist_params.shape == (T, n, 3)
+    for a, b in zip(leaves((c1, o1)), leaves((c2, o2))):
+        np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-6)
+    loss = lambda f: lambda p: (f(p)[1].value ** 2).sum() + f(p)[1].dist_params.sum()
+    for a, b in zip(leaves(jax.grad(loss(stepped))(params)), leaves(jax.grad(loss(batched))(params))):
+        np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-5)
+
+
 def test_ride_minigrid_policy_net_shapes():
     """RIDE's MiniGrid net: 3 x [conv 3x3 s2 p1, ELU] (7 -> 4 -> 2 -> 1, 32 channels) on raw ints,
     2 x Dense(1024) ReLU, 2-layer LSTM(1024), policy Dense(7), value Dense(1). Shapes only."""

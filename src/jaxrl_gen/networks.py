@@ -5,7 +5,7 @@ Every network exposes one signature, used by rollouts and losses alike::
 
     carry, out = net.apply(params, carry, obs, reset)
 
-``obs`` has a leading batch axis; ``reset`` (bool, batch) says "this observation starts an
+``obs`` has a leading batch axis (``sequence=True``: time then batch, for a learner's unroll); ``reset`` (bool, batch) says "this observation starts an
 episode" and zeroes the recurrent carry first. ``out`` is a :class:`NetOutput`. Parameters are a
 dict of *groups* (``{"agent": ...}`` for a shared net, ``{"policy": ..., "value": ...}`` for
 separate ones); each group gets its own optimiser in the training core.
@@ -197,12 +197,22 @@ class Body(nn.Module):
     rnn_layers: int = 1
 
     @nn.compact
-    def __call__(self, carry, obs, reset):
-        h = self.torso(obs)
+    def __call__(self, carry, obs, reset, sequence: bool = False):
+        """One step (``obs``: ``[n, ...]``), or with ``sequence`` a whole ``[T, n, ...]`` unroll: the
+        torso and heads then run once on all ``T * n`` observations and only the recurrent core is
+        scanned over time, so a long unroll is not ``T`` sequential torso calls. Both paths share
+        the same parameters."""
+        if sequence:
+            lead = obs.shape[:2]
+            h = self.torso(obs.reshape((-1,) + obs.shape[2:]))
+            h = h.reshape(lead + h.shape[1:])
+        else:
+            h = self.torso(obs)
         if self.cell != "none":
-            carry, h = Recurrent(self.cell, self.rnn_size, self.rnn_layers)(carry, h, reset)
+            core = nn.scan(Recurrent, variable_broadcast="params", split_rngs={"params": False}) if sequence else Recurrent
+            carry, h = core(self.cell, self.rnn_size, self.rnn_layers, name="Recurrent_0")(carry, h, reset)
         pi = PolicyHead(self.num_outputs, self.continuous)(h) if self.policy else None
-        v = nn.Dense(1, kernel_init=_ortho(1.0))(h)[:, 0] if self.value else None
+        v = nn.Dense(1, kernel_init=_ortho(1.0))(h)[..., 0] if self.value else None
         return carry, pi, v, h
 
 
@@ -257,10 +267,12 @@ class ActorCritic:
         reset = jnp.zeros(obs.shape[0], bool)
         return {g: m.init(k, carry[g], obs, reset) for (g, m), k in zip(self.modules.items(), keys)}
 
-    def apply(self, params, carry, obs, reset) -> tuple[dict[str, Any], NetOutput]:
+    def apply(self, params, carry, obs, reset, sequence: bool = False) -> tuple[dict[str, Any], NetOutput]:
+        """One step; with ``sequence``, a ``[T, n]`` unroll from ``carry`` (outputs ``[T, n, ...]``,
+        the carry after the last step), equal to scanning the one-step call over ``T``."""
         new_carry, outs = {}, {}
         for g, m in self.modules.items():
-            new_carry[g], *outs[g] = m.apply(params[g], carry[g], obs, reset)
+            new_carry[g], *outs[g] = m.apply(params[g], carry[g], obs, reset, sequence)
         if self.cfg.separate:
             pi, _, h = outs["policy"]
             v = outs["value"][1]

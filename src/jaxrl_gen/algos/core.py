@@ -335,13 +335,7 @@ class Trainer:
         """Network outputs on a minibatch: flat ``[B]`` (feed-forward) or ``[T, n]`` sequences."""
         if not self.net.recurrent:
             return self.net.apply(params, self.net.initial_carry(obs.shape[0]), obs, batch["reset"])[1]
-
-        def step(c, x):
-            o, r = x
-            c, out = self.net.apply(params, c, o, r)
-            return c, out
-
-        return jax.lax.scan(step, batch["carry0"], (obs, batch["reset"]))[1]
+        return self.net.apply(params, batch["carry0"], obs, batch["reset"], sequence=True)[1]
 
     def _loss(self, train_p, frozen_p, own, batch, hp, key, phase: Phase, update):
         cfg = self.cfg
