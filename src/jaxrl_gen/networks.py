@@ -5,8 +5,9 @@ Every network exposes one signature, used by rollouts and losses alike::
 
     carry, out = net.apply(params, carry, obs, reset)
 
-``obs`` has a leading batch axis (``sequence=True``: time then batch, for a learner's unroll); ``reset`` (bool, batch) says "this observation starts an
-episode" and zeroes the recurrent carry first. ``out`` is a :class:`NetOutput`. Parameters are a
+``obs`` has a leading batch axis (``sequence=True``: time then batch, for a learner's unroll);
+``reset`` (bool, same leading axes) says "this observation starts an episode" and zeroes the
+recurrent carry first. ``out`` is a :class:`NetOutput`. Parameters are a
 dict of *groups* (``{"agent": ...}`` for a shared net, ``{"policy": ..., "value": ...}`` for
 separate ones); each group gets its own optimiser in the training core.
 """
@@ -203,13 +204,13 @@ class Body(nn.Module):
         scanned over time, so a long unroll is not ``T`` sequential torso calls. Both paths share
         the same parameters."""
         if sequence:
-            lead = obs.shape[:2]
             h = self.torso(obs.reshape((-1,) + obs.shape[2:]))
-            h = h.reshape(lead + h.shape[1:])
+            h = h.reshape(obs.shape[:2] + h.shape[1:])
         else:
             h = self.torso(obs)
         if self.cell != "none":
-            core = nn.scan(Recurrent, variable_broadcast="params", split_rngs={"params": False}) if sequence else Recurrent
+            scanned = nn.scan(Recurrent, variable_broadcast="params", split_rngs={"params": False})
+            core = scanned if sequence else Recurrent
             carry, h = core(self.cell, self.rnn_size, self.rnn_layers, name="Recurrent_0")(carry, h, reset)
         pi = PolicyHead(self.num_outputs, self.continuous)(h) if self.policy else None
         v = nn.Dense(1, kernel_init=_ortho(1.0))(h)[..., 0] if self.value else None
