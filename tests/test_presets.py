@@ -1,11 +1,11 @@
 """Every config file shipped in experiments/ parses and validates (no compile), and its values reach
 the config unchanged: a preset with a misspelt key or a bad choice fails here rather than after a GPU
 lease has started."""
-import tomllib
 from pathlib import Path
 
 import pytest
 
+from jaxrl_gen.config import load_file
 from jaxrl_gen.run import resolve
 
 PRESETS = sorted((Path(__file__).parent.parent / "experiments").rglob("*.toml"))
@@ -18,7 +18,7 @@ def test_presets_found():
 @pytest.mark.parametrize("path", PRESETS, ids=lambda p: p.name)
 def test_preset_validates(path: Path):
     cfg, _ = resolve(["--config", str(path)])
-    opts = tomllib.loads(path.read_text())
+    opts = load_file(path)
     opts.pop("sweep", None)
     for key, value in opts.items():
         got = getattr(cfg, key)

@@ -204,16 +204,25 @@ def _kv_dict(text: str) -> dict[str, Any]:
     return out
 
 
-def load_file(path: str | Path) -> dict[str, Any]:
-    """Read a TOML or YAML config file into a dict of options (not yet validated)."""
-    path = Path(path)
+def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """``over`` on top of ``base``; tables (``coefs``, ``sweep``) merge key by key."""
+    out = dict(base)
+    for k, v in over.items():
+        out[k] = _merge(out[k], v) if isinstance(v, dict) and isinstance(out.get(k), dict) else v
+    return out
+
+
+def _read(path: Path) -> dict[str, Any]:
     if not path.exists():
         raise ConfigError(f"config file not found: {path}")
     if path.suffix == ".toml":
         import tomllib
 
         with open(path, "rb") as f:
-            data = tomllib.load(f)
+            try:
+                data = tomllib.load(f)
+            except tomllib.TOMLDecodeError as e:
+                raise ConfigError(f"{path}: {e}") from None
     elif path.suffix in (".yaml", ".yml"):
         import yaml
 
@@ -223,6 +232,24 @@ def load_file(path: str | Path) -> dict[str, Any]:
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: expected a table of options")
     return data
+
+
+def load_file(path: str | Path, _chain: tuple[Path, ...] = ()) -> dict[str, Any]:
+    """Read a TOML or YAML config file into a dict of options (not yet validated).
+
+    A file may start from another with ``base = "other.toml"`` (a path relative to the file): its
+    options are the base file's, overridden by its own (tables such as ``coefs`` key by key), so a
+    variant preset names only what it changes. Bases may chain; a cycle is an error."""
+    path = Path(path)
+    if path.resolve() in _chain:
+        raise ConfigError(f"config files include each other: {' -> '.join(map(str, (*_chain, path.resolve())))}")
+    data = _read(path)
+    parent = data.pop("base", None)
+    if parent is None:
+        return data
+    if not isinstance(parent, str):
+        raise ConfigError(f"{path}: 'base' must be the path of one config file, got {parent!r}")
+    return _merge(load_file(path.parent / parent, (*_chain, path.resolve())), data)
 
 
 def build(options: dict[str, Any], base: Config | None = None) -> Config:

@@ -1,0 +1,44 @@
+"""Config files: ``base = "..."`` includes, merge order, and the errors for bad files."""
+from pathlib import Path
+
+import pytest
+
+from jaxrl_gen.config import ConfigError, load_file
+from jaxrl_gen.run import resolve
+
+
+def _write(d: Path, name: str, text: str) -> Path:
+    p = d / name
+    p.parent.mkdir(parents=True, exist_ok=True)
+    p.write_text(text)
+    return p
+
+
+def test_base_overrides_and_merges_tables(tmp_path: Path):
+    _write(tmp_path, "a.toml", 'env = "GridNav-5x5"\nlr = 0.001\nnum_envs = 8\ncoefs = { fwd_coef = 10.0, inv_coef = 0.1 }\n')
+    _write(tmp_path, "sub/b.toml", 'base = "../a.toml"\nlr = 0.002\ncoefs = { inv_coef = 0.5 }\n')
+    c = _write(tmp_path, "c.yaml", "base: sub/b.toml\nnum_envs: 4\n")
+    assert load_file(c) == {"env": "GridNav-5x5", "lr": 0.002, "num_envs": 4,
+                            "coefs": {"fwd_coef": 10.0, "inv_coef": 0.5}}
+    cfg, _ = resolve(["--config", str(c), "--lr", "0.003"])
+    assert (cfg.env, cfg.lr, cfg.num_envs, cfg.coefs["inv_coef"], cfg.coefs["fwd_coef"]) == ("GridNav-5x5", 0.003, 4, 0.5, 10.0)
+
+
+def test_base_cycle_and_bad_base_are_errors(tmp_path: Path):
+    a = _write(tmp_path, "a.toml", 'base = "b.toml"\n')
+    _write(tmp_path, "b.toml", 'base = "a.toml"\n')
+    with pytest.raises(ConfigError, match="include each other"):
+        load_file(a)
+    with pytest.raises(ConfigError, match="not found"):
+        load_file(_write(tmp_path, "c.toml", 'base = "missing.toml"\n'))
+    with pytest.raises(ConfigError, match="'base' must be"):
+        load_file(_write(tmp_path, "d.toml", "base = 3\n"))
+    with pytest.raises(ConfigError, match="e.toml"):
+        load_file(_write(tmp_path, "e.toml", "lr = = 1\n"))
+
+
+def test_candidate_preset_is_its_base_plus_its_changes():
+    root = Path(__file__).parent.parent / "experiments" / "ride"
+    base, cand = load_file(root / "ppo-MultiRoom-N12-S10.toml"), load_file(root / "ppo-MultiRoom-N12-S10-totalnorm.toml")
+    changed = {k for k in cand if cand[k] != base.get(k)}
+    assert changed == {"int_coef", "ext_coef", "bonus_norm", "separate_value", "value_epochs", "value_clip", "max_grad_norm"}
