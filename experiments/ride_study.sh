@@ -51,7 +51,7 @@ pack() {  # what the runs have written so far, into $OUT; each tgz written aside
   for d in "$S"/runs/*/; do
     n=$(basename "$d"); [ "$n" = logs ] && continue; echo "${n%-*}"
   done | sort -u | while read -r task; do
-    tar czf "$OUT/.runs_$task.tgz" -C "$S/runs" --exclude=checkpoint $(cd "$S/runs" && ls -d "$task"-*) \
+    tar czf "$OUT/.runs_$task.tgz" -C "$S/runs" --exclude=checkpoint --exclude=lock $(cd "$S/runs" && ls -d "$task"-*) \
       && mv "$OUT/.runs_$task.tgz" "$OUT/runs_$task.tgz"
   done
   tar czf "$OUT/.logs.tgz" -C "$S" progress.log runs/logs && mv "$OUT/.logs.tgz" "$OUT/logs.tgz"

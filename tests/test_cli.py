@@ -109,7 +109,38 @@ def test_run_dir_and_resume_reproduce_uninterrupted_run(tmp_path):
                 assert ra[k] == rb[k], (k, ra[k], rb[k])
 
 
-def test_sigint_mid_run_leaves_a_resumable_run_dir(tmp_path):
+def test_run_dir_lock_refuses_a_live_writer_and_takes_over_a_dead_ones(tmp_path, capsys, monkeypatch):
+    import jaxrl_gen.algos.core as core
+    from jaxrl_gen.rundir import RunDir, RunDirBusy
+
+    rd, lock = RunDir(tmp_path / "run"), tmp_path / "run" / "lock"
+    here = __import__("socket").gethostname()
+    other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        lock.write_text(json.dumps({"pid": other.pid, "host": here}))
+        monkeypatch.setattr(core.Trainer, "__init__", lambda *a, **k: pytest.fail("must fail before building"))
+        with pytest.raises(RunDirBusy, match=f"process {other.pid} is training into it"):
+            train_run(tiny(), rd.path, progress=False)
+        assert json.loads(lock.read_text())["pid"] == other.pid  # the live owner's lock is left alone
+        rd.release()  # not ours: kept
+        assert lock.exists()
+    finally:
+        other.kill()
+        other.wait()
+    rd.acquire()  # its process is gone: taken over
+    assert json.loads(lock.read_text()) == {"pid": os.getpid(), "host": here}
+    rd.release()
+    assert not lock.exists()
+    lock.write_text(json.dumps({"pid": 1, "host": "elsewhere"}))  # copied from another machine
+    rd.acquire()
+    assert "lock left by process 1 on host elsewhere" in capsys.readouterr().err
+    lock.write_text("{cut")  # a lock file cut short by a crash
+    rd.acquire()
+    assert json.loads(lock.read_text())["pid"] == os.getpid()
+    rd.release()
+
+
+def test_sigint_mid_run_leaves_a_resumable_run_dir(tmp_path, capsys):
     out = tmp_path / "run"
     opts = {**TINY, "total_steps": 4 * 8 * 400, "log_every": 2}
     args = [f"--{k.replace('_', '-')}={json.dumps(v) if isinstance(v, list) else v}" for k, v in opts.items()]
@@ -120,9 +151,14 @@ def test_sigint_mid_run_leaves_a_resumable_run_dir(tmp_path):
     while time.time() < deadline and not (out / "checkpoint" / "meta.json").exists():
         time.sleep(0.2)
     assert (out / "checkpoint" / "meta.json").exists(), p.stderr.read() if p.poll() is not None else "no checkpoint"
+    # while it trains, a second process into the same directory is refused at once
+    assert json.loads((out / "lock").read_text())["pid"] == p.pid
+    assert main(["--resume", str(out), "--no-progress"]) == 2
+    assert f"is in use: process {p.pid} is training into it" in capsys.readouterr().err
     p.send_signal(signal.SIGINT)
     stdout, stderr = p.communicate(timeout=60)
     assert p.returncode == 130, stderr
+    assert not (out / "lock").exists()
     assert "interrupted" in stdout
     meta = json.loads((out / "checkpoint" / "meta.json").read_text())
     rows = _rows(out)

@@ -115,10 +115,21 @@ def train_run(cfg: Config, run_dir: str | Path | None = None, resume: bool = Fal
     from the chunk after it; metrics logged after that checkpoint are dropped and recomputed, so a
     resumed run's metrics equal an uninterrupted run's. A larger ``cfg.total_steps`` than the stored
     one extends the run (constant learning rate only: ``extended`` refuses the rest before compiling).
-    ``stop_after_chunks`` stops early (tests).
+    ``stop_after_chunks`` stops early (tests). The directory is locked while training (``RUN/lock``):
+    another process already training into it raises ``RunDirBusy`` before anything compiles.
     """
     t_start = time.time()
     rd = RunDir(run_dir or cfg.out or default_run_dir(cfg))
+    rd.acquire()  # before anything compiles: a second writer into one directory is refused at once
+    try:
+        return _train_locked(cfg, rd, resume, progress, hparams, run_info, stop_after_chunks, t_start)
+    finally:
+        rd.release()
+
+
+def _train_locked(cfg: Config, rd: RunDir, resume: bool, progress: bool, hparams: HParams | None,
+                  run_info: list[dict[str, Any]] | None, stop_after_chunks: int | None, t_start: float) -> Summary:
+    """``train_run``'s body, run while this process holds ``rd``'s lock."""
     if resume:
         if not rd.has_checkpoint():
             raise FileNotFoundError(f"{rd.path}: no checkpoint to resume from")

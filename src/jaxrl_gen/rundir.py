@@ -8,6 +8,7 @@ Layout::
     RUN/checkpoint/state.msgpack, meta.json   the whole training state (flax serialization),
                              written atomically (temp file + rename) so a crash keeps the last one
     RUN/learning_curve.png   mean +- std over seeds, train and held-out returns
+    RUN/lock                 {"pid", "host"} of the process training into RUN, while it runs
 """
 
 from __future__ import annotations
@@ -16,6 +17,8 @@ import gzip
 import json
 import math
 import os
+import socket
+import sys
 from pathlib import Path
 from typing import Any
 
@@ -23,7 +26,22 @@ import jax
 import numpy as np
 from flax import serialization
 
-from jaxrl_gen.config import Config, build
+from jaxrl_gen.config import Config, ConfigError, build
+
+
+class RunDirBusy(ConfigError):
+    """Another live process is training into this run directory: two writers would interleave
+    their metrics rows and overwrite each other's checkpoints."""
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # it exists, under another user
+        return True
+    return True
 
 
 def _clean(v: Any) -> Any:
@@ -71,6 +89,44 @@ class RunDir:
     @property
     def metrics_path(self) -> Path:
         return self.path / "metrics.jsonl"
+
+    # ---------------------------------------------------------------- lock
+    def acquire(self) -> None:
+        """Take ``RUN/lock`` for this process, or raise ``RunDirBusy`` naming the process that holds
+        it. A lock left by a process that is gone (a crash, a kill -9) is taken over; one written on
+        another host (a run directory copied between machines) is taken over with a warning, as
+        that process cannot be checked from here."""
+        path, host = self.path / "lock", socket.gethostname()
+        for _ in range(3):
+            try:
+                fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
+            except FileExistsError:
+                try:
+                    owner = json.loads(path.read_text())
+                    pid, owner_host = int(owner["pid"]), str(owner["host"])
+                except (OSError, ValueError, KeyError, TypeError):
+                    pid, owner_host = -1, host  # unreadable (cut by a crash, or being written): stale
+                if owner_host == host and pid != os.getpid() and pid > 0 and _alive(pid):
+                    raise RunDirBusy(f"{self.path} is in use: process {pid} is training into it (stop that "
+                                     "process first, or give this run another directory)") from None
+                if owner_host != host:
+                    print(f"[jaxrl_gen] {path}: taking over a lock left by process {pid} on host {owner_host}",
+                          file=sys.stderr)
+                path.unlink(missing_ok=True)
+                continue
+            with os.fdopen(fd, "w") as f:
+                json.dump({"pid": os.getpid(), "host": host}, f)
+            return
+        raise RunDirBusy(f"{path}: could not take the lock (another process keeps taking it)")
+
+    def release(self) -> None:
+        """Remove ``RUN/lock`` if this process holds it."""
+        path = self.path / "lock"
+        try:
+            if int(json.loads(path.read_text())["pid"]) == os.getpid():
+                path.unlink()
+        except (OSError, ValueError, KeyError, TypeError):
+            pass
 
     # ---------------------------------------------------------------- config
     def write_config(self, cfg: Config, extra: dict[str, Any] | None = None) -> None:
