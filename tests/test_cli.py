@@ -3,6 +3,7 @@
 import json
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -114,7 +115,7 @@ def test_run_dir_lock_refuses_a_live_writer_and_takes_over_a_dead_ones(tmp_path,
     from jaxrl_gen.rundir import RunDir, RunDirBusy
 
     rd, lock = RunDir(tmp_path / "run"), tmp_path / "run" / "lock"
-    here = __import__("socket").gethostname()
+    here = socket.gethostname()
     other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
     try:
         lock.write_text(json.dumps({"pid": other.pid, "host": here}))

@@ -120,78 +120,69 @@ def train_run(cfg: Config, run_dir: str | Path | None = None, resume: bool = Fal
     """
     t_start = time.time()
     rd = RunDir(run_dir or cfg.out or default_run_dir(cfg))
-    rd.acquire()  # before anything compiles: a second writer into one directory is refused at once
-    try:
-        return _train_locked(cfg, rd, resume, progress, hparams, run_info, stop_after_chunks, t_start)
-    finally:
-        rd.release()
+    with rd.locked():  # before anything compiles: a second writer into one directory is refused at once
+        if resume:
+            if not rd.has_checkpoint():
+                raise FileNotFoundError(f"{rd.path}: no checkpoint to resume from")
+            stored, extra = rd.read_config()
+            extended(stored, cfg.total_steps)
+        trainer = Trainer(cfg)
+        hp = batch_hparams(cfg) if hparams is None else hparams
+        n_runs = int(jax.tree_util.tree_leaves(hp)[0].shape[0])
+        if run_info is None:
+            run_info = [{"run": i, "seed": cfg.seed + i, "setting": 0} for i in range(n_runs)]
+        keys = run_keys(cfg, n_runs) if hparams is None else jax.vmap(jax.random.PRNGKey)(
+            jnp.asarray([r["seed"] for r in run_info]))
+        from jaxrl_gen.sharding import Placement, choose_layout, resolve_devices
 
-
-def _train_locked(cfg: Config, rd: RunDir, resume: bool, progress: bool, hparams: HParams | None,
-                  run_info: list[dict[str, Any]] | None, stop_after_chunks: int | None, t_start: float) -> Summary:
-    """``train_run``'s body, run while this process holds ``rd``'s lock."""
-    if resume:
-        if not rd.has_checkpoint():
-            raise FileNotFoundError(f"{rd.path}: no checkpoint to resume from")
-        stored, extra = rd.read_config()
-        extended(stored, cfg.total_steps)
-    trainer = Trainer(cfg)
-    hp = batch_hparams(cfg) if hparams is None else hparams
-    n_runs = int(jax.tree_util.tree_leaves(hp)[0].shape[0])
-    if run_info is None:
-        run_info = [{"run": i, "seed": cfg.seed + i, "setting": 0} for i in range(n_runs)]
-    keys = run_keys(cfg, n_runs) if hparams is None else jax.vmap(jax.random.PRNGKey)(
-        jnp.asarray([r["seed"] for r in run_info]))
-    from jaxrl_gen.sharding import Placement, choose_layout, resolve_devices
-
-    devices = resolve_devices(cfg.devices)
-    layout = choose_layout(cfg.parallel, len(devices), n_runs, cfg.num_envs)
-    place = Placement(devices, layout, cfg.num_envs)
-    state = trainer.init(keys, hp)
-    start_chunk = 0
-    if resume:
-        state, meta = rd.load_checkpoint(state)
-        start_chunk = int(meta["next_chunk"])
-        rd.truncate_metrics(start_chunk * cfg.log_every)
-        if stored.total_steps != cfg.total_steps:  # extended: later resumes keep the new budget
-            rd.write_config(stored.replace(total_steps=cfg.total_steps), {**extra, "num_updates": trainer.num_updates})
-    else:
-        rd.write_config(cfg, {"runs": run_info, "train_levels": vars(trainer.train_levels),
-                              "test_levels": vars(trainer.test_levels), "num_updates": trainer.num_updates,
-                              "devices": [str(d) for d in devices], "layout": layout})
-        if rd.metrics_path.exists():
-            rd.metrics_path.unlink()
-    state, hp = place.put(state, hp)
-    state_sh = place.state_shardings(state)
-    bar = Progress(trainer.num_updates, progress)
-    interrupted = False
-    last_rows: list[dict[str, Any]] = []
-    chunk_i = start_chunk
-    with _Interrupt() as stop:
-        for chunk_i in range(start_chunk, cfg.num_chunks):
-            t0 = time.time()
-            start = chunk_i * cfg.log_every
-            state, metrics, evals = trainer.chunk(state, hp, jnp.asarray(start, jnp.int32))
-            state = jax.device_put(state, state_sh)  # keep one layout, so the chunk compiles once
-            metrics, evals = jax.device_get((metrics, evals))
-            last_rows = chunk_rows(metrics, evals, start, trainer.steps_per_update, run_info)
-            rd.append_metrics(last_rows)
-            done_chunks = chunk_i + 1
-            if done_chunks % cfg.checkpoint_every == 0 or done_chunks == cfg.num_chunks or stop.flag:
-                rd.save_checkpoint(state, {"next_chunk": done_chunks, "update": done_chunks * cfg.log_every})
-            tail = last_rows[-n_runs:]
-            latest = {k: _mean(tail, k) for k in ("train/episode_return", "eval_train/return", "eval_test/return")}
-            bar.show(done_chunks * cfg.log_every, cfg.log_every, time.time() - t0, trainer.steps_per_update, n_runs, latest)
-            if stop.flag or (stop_after_chunks is not None and done_chunks - start_chunk >= stop_after_chunks):
-                interrupted = stop.flag or done_chunks < cfg.num_chunks
-                break
-    rows = rd.read_metrics()
-    try:
-        learning_curve(rows, rd.path / "learning_curve.png", f"{cfg.algo} on {cfg.env}")
-    except Exception as e:  # a plot must never cost the metrics
-        print(f"[jaxrl_gen] could not plot: {e}", file=sys.stderr)
-    final_tail = [r for r in rows if r["update"] == max((r["update"] for r in rows), default=0)]
-    final = {k: _mean(final_tail, k) for k in ("train/episode_return", "eval_train/return", "eval_test/return",
-                                              "eval_train/success", "eval_test/success")}
-    updates = (chunk_i + 1) * cfg.log_every
-    return Summary(rd.path, updates, updates * trainer.steps_per_update, final, interrupted, time.time() - t_start)
+        devices = resolve_devices(cfg.devices)
+        layout = choose_layout(cfg.parallel, len(devices), n_runs, cfg.num_envs)
+        place = Placement(devices, layout, cfg.num_envs)
+        state = trainer.init(keys, hp)
+        start_chunk = 0
+        if resume:
+            state, meta = rd.load_checkpoint(state)
+            start_chunk = int(meta["next_chunk"])
+            rd.truncate_metrics(start_chunk * cfg.log_every)
+            if stored.total_steps != cfg.total_steps:  # extended: later resumes keep the new budget
+                rd.write_config(stored.replace(total_steps=cfg.total_steps), {**extra, "num_updates": trainer.num_updates})
+        else:
+            rd.write_config(cfg, {"runs": run_info, "train_levels": vars(trainer.train_levels),
+                                  "test_levels": vars(trainer.test_levels), "num_updates": trainer.num_updates,
+                                  "devices": [str(d) for d in devices], "layout": layout})
+            if rd.metrics_path.exists():
+                rd.metrics_path.unlink()
+        state, hp = place.put(state, hp)
+        state_sh = place.state_shardings(state)
+        bar = Progress(trainer.num_updates, progress)
+        interrupted = False
+        last_rows: list[dict[str, Any]] = []
+        chunk_i = start_chunk
+        with _Interrupt() as stop:
+            for chunk_i in range(start_chunk, cfg.num_chunks):
+                t0 = time.time()
+                start = chunk_i * cfg.log_every
+                state, metrics, evals = trainer.chunk(state, hp, jnp.asarray(start, jnp.int32))
+                state = jax.device_put(state, state_sh)  # keep one layout, so the chunk compiles once
+                metrics, evals = jax.device_get((metrics, evals))
+                last_rows = chunk_rows(metrics, evals, start, trainer.steps_per_update, run_info)
+                rd.append_metrics(last_rows)
+                done_chunks = chunk_i + 1
+                if done_chunks % cfg.checkpoint_every == 0 or done_chunks == cfg.num_chunks or stop.flag:
+                    rd.save_checkpoint(state, {"next_chunk": done_chunks, "update": done_chunks * cfg.log_every})
+                tail = last_rows[-n_runs:]
+                latest = {k: _mean(tail, k) for k in ("train/episode_return", "eval_train/return", "eval_test/return")}
+                bar.show(done_chunks * cfg.log_every, cfg.log_every, time.time() - t0, trainer.steps_per_update, n_runs, latest)
+                if stop.flag or (stop_after_chunks is not None and done_chunks - start_chunk >= stop_after_chunks):
+                    interrupted = stop.flag or done_chunks < cfg.num_chunks
+                    break
+        rows = rd.read_metrics()
+        try:
+            learning_curve(rows, rd.path / "learning_curve.png", f"{cfg.algo} on {cfg.env}")
+        except Exception as e:  # a plot must never cost the metrics
+            print(f"[jaxrl_gen] could not plot: {e}", file=sys.stderr)
+        final_tail = [r for r in rows if r["update"] == max((r["update"] for r in rows), default=0)]
+        final = {k: _mean(final_tail, k) for k in ("train/episode_return", "eval_train/return", "eval_test/return",
+                                                  "eval_train/success", "eval_test/success")}
+        updates = (chunk_i + 1) * cfg.log_every
+        return Summary(rd.path, updates, updates * trainer.steps_per_update, final, interrupted, time.time() - t_start)

@@ -133,21 +133,27 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ConfigError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
+    from jaxrl_gen.rundir import RunDirBusy
+
+    try:
+        return _train(cfg, args, sweep_resume)
+    except RunDirBusy as e:  # another process trains into that directory; raised before compiling
+        print(f"error: {e}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+
+
+def _train(cfg: Config, args: argparse.Namespace, sweep_resume: bool) -> int:
+    """Train the resolved run or sweep, print where its results are; the exit code."""
     import jax
 
     from jaxrl_gen.launch import default_run_dir, train_run
-    from jaxrl_gen.rundir import RunDirBusy
 
     if args.sweep_dims or sweep_resume:
         from jaxrl_gen.sweep import run_sweep
 
         out = args.resume or cfg.out or str(default_run_dir(cfg)) + "-sweep"
-        try:
-            res = run_sweep(cfg, args.sweep_dims, args.sweep_samples, out, args.max_memory_bytes,
-                            resume=sweep_resume, progress=not args.no_progress)
-        except RunDirBusy as e:
-            print(f"error: {e}", file=sys.stderr)
-            return EXIT_BAD_INPUT
+        res = run_sweep(cfg, args.sweep_dims, args.sweep_samples, out, args.max_memory_bytes,
+                        resume=sweep_resume, progress=not args.no_progress)
         state = "interrupted (continue with --resume)" if res["interrupted"] else "done"
         print(f"sweep {state}: {len(res['settings'])} setting(s); results: {out}/ "
               f"(summarise with: python -m jaxrl_gen.report {out})")
@@ -156,11 +162,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"[jaxrl_gen] {cfg.algo} on {cfg.env}: {cfg.num_seeds} seed(s) x {cfg.num_envs} envs x "
           f"{cfg.num_steps} steps, {cfg.total_steps:,} env steps per seed, device {jax.devices()[0].device_kind}",
           file=sys.stderr)
-    try:
-        summary = train_run(cfg, args.resume or cfg.out or None, resume=bool(args.resume), progress=not args.no_progress)
-    except RunDirBusy as e:
-        print(f"error: {e}", file=sys.stderr)
-        return EXIT_BAD_INPUT
+    summary = train_run(cfg, args.resume or cfg.out or None, resume=bool(args.resume), progress=not args.no_progress)
     f = summary.final
     state = "interrupted (checkpoint written; continue with --resume)" if summary.interrupted else "done"
     print(textwrap.dedent(f"""\

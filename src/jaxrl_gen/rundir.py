@@ -19,6 +19,8 @@ import math
 import os
 import socket
 import sys
+from collections.abc import Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -91,21 +93,26 @@ class RunDir:
         return self.path / "metrics.jsonl"
 
     # ---------------------------------------------------------------- lock
+    def _lock_owner(self) -> tuple[int, str] | None:
+        """``(pid, host)`` written in ``RUN/lock``; None if there is none or it cannot be read
+        (cut short by a crash, or being written)."""
+        try:
+            owner = json.loads((self.path / "lock").read_text())
+            return int(owner["pid"]), str(owner["host"])
+        except (OSError, ValueError, KeyError, TypeError):
+            return None
+
     def acquire(self) -> None:
         """Take ``RUN/lock`` for this process, or raise ``RunDirBusy`` naming the process that holds
-        it. A lock left by a process that is gone (a crash, a kill -9) is taken over; one written on
-        another host (a run directory copied between machines) is taken over with a warning, as
-        that process cannot be checked from here."""
+        it. A lock left by a process that is gone (a crash, a kill -9) or unreadable is taken over;
+        one written on another host (a run directory copied between machines) is taken over with a
+        warning, as that process cannot be checked from here."""
         path, host = self.path / "lock", socket.gethostname()
         for _ in range(3):
             try:
                 fd = os.open(path, os.O_CREAT | os.O_EXCL | os.O_WRONLY)
             except FileExistsError:
-                try:
-                    owner = json.loads(path.read_text())
-                    pid, owner_host = int(owner["pid"]), str(owner["host"])
-                except (OSError, ValueError, KeyError, TypeError):
-                    pid, owner_host = -1, host  # unreadable (cut by a crash, or being written): stale
+                pid, owner_host = self._lock_owner() or (-1, host)
                 if owner_host == host and pid != os.getpid() and pid > 0 and _alive(pid):
                     raise RunDirBusy(f"{self.path} is in use: process {pid} is training into it (stop that "
                                      "process first, or give this run another directory)") from None
@@ -121,12 +128,18 @@ class RunDir:
 
     def release(self) -> None:
         """Remove ``RUN/lock`` if this process holds it."""
-        path = self.path / "lock"
+        owner = self._lock_owner()
+        if owner is not None and owner[0] == os.getpid():
+            (self.path / "lock").unlink(missing_ok=True)
+
+    @contextmanager
+    def locked(self) -> Iterator[None]:
+        """Hold ``RUN/lock`` for the body (``acquire``, then ``release`` however the body ends)."""
+        self.acquire()
         try:
-            if int(json.loads(path.read_text())["pid"]) == os.getpid():
-                path.unlink()
-        except (OSError, ValueError, KeyError, TypeError):
-            pass
+            yield
+        finally:
+            self.release()
 
     # ---------------------------------------------------------------- config
     def write_config(self, cfg: Config, extra: dict[str, Any] | None = None) -> None:
