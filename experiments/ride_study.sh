@@ -5,7 +5,7 @@
 # warm, finds the runs going on, with no recompile and no resume. Runs, logs and a copy of the code
 # they import live in $STUDY (outside the repo, so the next call's working-tree sync leaves them alone).
 # Each call watches until SECONDS have passed (or every run has ended), then packs what the runs
-# have written so far into $OUT: one runs_<task>.tgz per task (no checkpoints), logs.tgz (each run's
+# have written so far into $OUT: one runs_<task>.tgz per task (no checkpoints, unless CKPT=1), logs.tgz (each run's
 # log and progress.log: every 20 s, GPU utilisation and memory and each run's env_steps), gpu.txt;
 # it also packs every PACK_EVERY s (default 60) while it waits, so a call cut off early still brings them back.
 # Usage on the device: bash experiments/ride_study.sh SECONDS [CONFIG:METHOD ...]
@@ -13,15 +13,25 @@
 #   that goes on across calls: give them to the first call only (a later call may add new ones);
 #   a CONFIG:METHOD whose run directory exists is left alone;
 #   STOP=1: SIGTERM every run at SECONDS-60 (each finishes its chunk, writes metrics and a checkpoint).
-#   RUN_ARGS: extra flags for the runs started by this call; NO_WHEELS=1: use the installed packages.
+#   RUN_ARGS: extra flags for the runs started by this call; NO_WHEELS=1: use the installed packages;
+#   WHEELS: the wheel folder to install (default .whl; `../shared/tools/gpu-wheels.sh .whl-lean distrax` builds
+#   the 7 MB this script needs, where .whl is 39 MB).
+# Across leases (a machine is given back after 30 minutes held, and each session has its own):
+#   CKPT=1 packs each run's latest checkpoint into its runs_<task>.tgz as well. Put those tarballs in
+#   CARRY (default .study, an ignored folder) and carry it (with a lean WHEELS folder, to stay under the
+#   64 MiB a call may take): a call that finds a fresh machine unpacks them and resumes each unfinished
+#   run from its checkpoint before it starts any new spec (RESUME_ARGS: flags for those, e.g. --total-steps).
 set -uo pipefail
 cap=$1; shift
 t0=$(date +%s)
 S=${STUDY:-/tmp/ride_study}
 mkdir -p "$S/runs/logs"
 if [ ! -d "$S/src" ]; then
-  [ "${NO_WHEELS:-0}" = 1 ] || python3 -m pip install -q --no-index --no-deps --no-compile --target "$S/site" .whl/*.whl >/dev/null 2>&1
+  [ "${NO_WHEELS:-0}" = 1 ] || python3 -m pip install -q --no-index --no-deps --no-compile --target "$S/site" "${WHEELS:-.whl}"/*.whl >/dev/null 2>&1
   cp -r src envs "$S/"
+  for t in "${CARRY:-.study}"/runs_*.tgz; do  # runs carried from an earlier lease, with their checkpoints
+    [ -f "$t" ] && tar xzf "$t" -C "$S/runs" && echo "$(date +%T) carried $(basename "$t")" >> "$S/progress.log"
+  done
   (nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader 2>/dev/null || echo "no GPU") > "$S/gpu.txt"
   setsid nohup bash -c "while sleep 20; do
       echo \"\$(date +%T) gpu \$(nvidia-smi --query-gpu=utilization.gpu,memory.used --format=csv,noheader 2>/dev/null)\"
@@ -29,8 +39,23 @@ if [ ! -d "$S/src" ]; then
     done" >> "$S/progress.log" 2>&1 < /dev/null &
 fi
 export PYTHONPATH=$S/site:$S/src PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_PREALLOCATE=false
-runs() { pgrep -fc "jaxrl_gen.run .*--out $S/runs/"; }
+runs() { pgrep -fc "jaxrl_gen.run .*$S/runs/"; }
+unfinished() {  # a run directory with a checkpoint short of its budget, and no process training into it
+  [ -f "$1/checkpoint/meta.json" ] && ! pgrep -f "jaxrl_gen.run .*$1( |$)" > /dev/null && python3 -c "
+import json, sys
+meta = json.load(open(sys.argv[1] + '/checkpoint/meta.json')); cfg = json.load(open(sys.argv[1] + '/config.json'))
+sys.exit(0 if meta['update'] < cfg['num_updates'] else 1)" "$1"
+}
 if [ "$cap" = __launch ]; then  # detached launcher: the specs in order, at most MAX_RUNNING at a time
+  for dir in "$S"/runs/*/; do  # carried runs first, each from its checkpoint
+    dir=${dir%/}; unfinished "$dir" || continue
+    while [ "$(runs)" -ge "${MAX_RUNNING:-99}" ]; do sleep 5; done
+    echo "$(date +%T) resume $(basename "$dir")" >> "$S/progress.log"
+    # shellcheck disable=SC2086
+    setsid nohup python3 -m jaxrl_gen.run --resume "$dir" --no-progress ${RESUME_ARGS:-} \
+      >> "$S/runs/logs/$(basename "$dir").log" 2>&1 < /dev/null &
+    sleep 2
+  done
   for spec in "$@"; do
     cfg=${spec%%:*}; method=${spec#*:}; task=$(basename "$cfg" .toml); task=${task#ppo-}
     dir=$S/runs/$task-$method
@@ -44,15 +69,20 @@ if [ "$cap" = __launch ]; then  # detached launcher: the specs in order, at most
   done
   exit 0
 fi
-[ $# -gt 0 ] && setsid nohup bash "$0" __launch "$@" > /dev/null 2>&1 < /dev/null &
+# a launcher for new specs, or for carried runs when none is going (two resuming one run: the run lock refuses the second)
+if [ $# -gt 0 ] || { ls "${CARRY:-.study}"/runs_*.tgz > /dev/null 2>&1 && ! pgrep -f "ride_study.sh __launch" > /dev/null; }; then
+  setsid nohup bash "$0" __launch "$@" > /dev/null 2>&1 < /dev/null &
+fi
 running() { [ "$(runs)" -gt 0 ] || pgrep -f "ride_study.sh __launch" > /dev/null; }
 pack() {  # what the runs have written so far, into $OUT; each tgz written aside, then renamed
   cp "$S/gpu.txt" "$OUT/"
   for d in "$S"/runs/*/; do
     n=$(basename "$d"); [ "$n" = logs ] && continue; echo "${n%-*}"
   done | sort -u | while read -r task; do
-    tar czf "$OUT/.runs_$task.tgz" -C "$S/runs" --exclude=checkpoint --exclude=lock $(cd "$S/runs" && ls -d "$task"-*) \
+    ex=(--exclude=lock); [ "${CKPT:-0}" = 1 ] || ex+=(--exclude=checkpoint)
+    tar czf "$OUT/.runs_$task.tgz" -C "$S/runs" "${ex[@]}" $(cd "$S/runs" && ls -d "$task"-*) \
       && mv "$OUT/.runs_$task.tgz" "$OUT/runs_$task.tgz"
+    [ "$(stat -c %s "$OUT/runs_$task.tgz")" -gt 16000000 ] && echo "$(date +%T) runs_$task.tgz is over 16 MB: it will not come back" >> "$S/progress.log"
   done
   tar czf "$OUT/.logs.tgz" -C "$S" progress.log runs/logs && mv "$OUT/.logs.tgz" "$OUT/logs.tgz"
 }
@@ -66,7 +96,7 @@ while running && [ "$(date +%s)" -lt "$stop_at" ]; do
 done
 if [ "${STOP:-0}" = 1 ]; then
   pkill -f "ride_study.sh __launch"
-  pkill -TERM -f "jaxrl_gen.run .*--out $S/runs/"
+  pkill -TERM -f "jaxrl_gen.run .*$S/runs/"
   while running && [ "$(date +%s)" -lt $(( t0 + cap )) ]; do sleep 2; done
 fi
 pack
