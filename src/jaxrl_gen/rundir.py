@@ -86,7 +86,6 @@ class RunDir:
     def __init__(self, path: str | Path):
         self.path = Path(path)
         self.path.mkdir(parents=True, exist_ok=True)
-        (self.path / "checkpoint").mkdir(exist_ok=True)
 
     @property
     def metrics_path(self) -> Path:
@@ -173,6 +172,7 @@ class RunDir:
     # ---------------------------------------------------------------- checkpoints
     def save_checkpoint(self, state: Any, meta: dict[str, Any]) -> None:
         state = jax.device_get(state)
+        (self.path / "checkpoint").mkdir(exist_ok=True)  # here, not on open: a reader leaves a results folder as it is
         _atomic_write(self.path / "checkpoint" / "state.msgpack", serialization.to_bytes(state))
         _atomic_write(self.path / "checkpoint" / "meta.json", json.dumps(meta).encode())
 
