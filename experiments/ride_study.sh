@@ -46,26 +46,26 @@ import json, sys
 meta = json.load(open(sys.argv[1] + '/checkpoint/meta.json')); cfg = json.load(open(sys.argv[1] + '/config.json'))
 sys.exit(0 if meta['update'] < cfg['num_updates'] else 1)" "$1"
 }
+start() {  # start() WHAT DIR ARG...: when a slot is free, train into DIR with jaxrl_gen.run ARG..., detached
+  local what=$1 name; name=$(basename "$2"); shift 2
+  while [ "$(runs)" -ge "${MAX_RUNNING:-99}" ]; do sleep 5; done
+  echo "$(date +%T) $what $name" >> "$S/progress.log"
+  setsid nohup python3 -m jaxrl_gen.run "$@" --no-progress >> "$S/runs/logs/$name.log" 2>&1 < /dev/null &
+  sleep 2
+}
 if [ "$cap" = __launch ]; then  # detached launcher: the specs in order, at most MAX_RUNNING at a time
   for dir in "$S"/runs/*/; do  # carried runs first, each from its checkpoint
     dir=${dir%/}; unfinished "$dir" || continue
-    while [ "$(runs)" -ge "${MAX_RUNNING:-99}" ]; do sleep 5; done
-    echo "$(date +%T) resume $(basename "$dir")" >> "$S/progress.log"
     # shellcheck disable=SC2086
-    setsid nohup python3 -m jaxrl_gen.run --resume "$dir" --no-progress ${RESUME_ARGS:-} \
-      >> "$S/runs/logs/$(basename "$dir").log" 2>&1 < /dev/null &
-    sleep 2
+    start resume "$dir" --resume "$dir" ${RESUME_ARGS:-}
   done
   for spec in "$@"; do
     cfg=${spec%%:*}; method=${spec#*:}; task=$(basename "$cfg" .toml); task=${task#ppo-}
     dir=$S/runs/$task-$method
     [ -e "$dir" ] && continue
-    while [ "$(runs)" -ge "${MAX_RUNNING:-99}" ]; do sleep 5; done
-    echo "$(date +%T) start $task-$method" >> "$S/progress.log"
     # shellcheck disable=SC2086
-    setsid nohup python3 -m jaxrl_gen.run --config "$cfg" --bonus "$method" --num-seeds 3 --log-every 20 \
-      --checkpoint-every 25 --no-progress --out "$dir" ${RUN_ARGS:-} > "$S/runs/logs/$task-$method.log" 2>&1 < /dev/null &
-    sleep 2
+    start start "$dir" --config "$cfg" --bonus "$method" --num-seeds 3 --log-every 20 --checkpoint-every 25 \
+      --out "$dir" ${RUN_ARGS:-}
   done
   exit 0
 fi
