@@ -42,9 +42,7 @@ export PYTHONPATH=$S/site:$S/src PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_PREALLOCAT
 runs() { pgrep -fc "jaxrl_gen.run .*$S/runs/"; }
 unfinished() {  # a run directory with a checkpoint short of its budget, and no process training into it
   [ -f "$1/checkpoint/meta.json" ] && ! pgrep -f "jaxrl_gen.run .*$1( |$)" > /dev/null && python3 -c "
-import json, sys
-meta = json.load(open(sys.argv[1] + '/checkpoint/meta.json')); cfg = json.load(open(sys.argv[1] + '/config.json'))
-sys.exit(0 if meta['update'] < cfg['num_updates'] else 1)" "$1"
+import sys; from jaxrl_gen.rundir import RunDir; sys.exit(RunDir(sys.argv[1]).finished())" "$1"
 }
 start() {  # start() WHAT DIR ARG...: when a slot is free, train into DIR with jaxrl_gen.run ARG..., detached
   local what=$1 name; name=$(basename "$2"); shift 2

@@ -16,6 +16,7 @@ from conftest import TINY, tiny
 from jaxrl_gen.config import ConfigError
 from jaxrl_gen.launch import train_run
 from jaxrl_gen.run import main
+from jaxrl_gen.rundir import RunDir
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -89,6 +90,7 @@ def test_run_dir_and_resume_reproduce_uninterrupted_run(tmp_path):
     assert json.loads((full.run_dir / "config.json").read_text())["config"]["num_seeds"] == 2
     part = train_run(cfg, tmp_path / "part", progress=False, stop_after_chunks=1)
     assert part.interrupted and len(_rows(tmp_path / "part")) == 2 * cfg.log_every
+    assert RunDir(full.run_dir).finished() and not RunDir(tmp_path / "part").finished()
     # a partial, later chunk's rows left by a crash are recomputed on resume
     with open(tmp_path / "part" / "metrics.jsonl", "a") as f:
         f.write(json.dumps({"update": 99, "env_steps": 0, "run": 0}) + "\n{broken")
@@ -98,7 +100,7 @@ def test_run_dir_and_resume_reproduce_uninterrupted_run(tmp_path):
     del saved["mix_stats"], saved["mix_acc"]
     ckpt.write_bytes(serialization.msgpack_serialize(saved))
     resumed = train_run(cfg, tmp_path / "part", resume=True, progress=False)
-    assert not resumed.interrupted
+    assert not resumed.interrupted and RunDir(tmp_path / "part").finished()
     a, b = _rows(tmp_path / "full"), _rows(tmp_path / "part")
     assert len(a) == len(b) == 2 * 6
     for ra, rb in zip(a, b):
@@ -112,7 +114,7 @@ def test_run_dir_and_resume_reproduce_uninterrupted_run(tmp_path):
 
 def test_run_dir_lock_refuses_a_live_writer_and_takes_over_a_dead_ones(tmp_path, capsys, monkeypatch):
     import jaxrl_gen.algos.core as core
-    from jaxrl_gen.rundir import RunDir, RunDirBusy
+    from jaxrl_gen.rundir import RunDirBusy
 
     rd, lock = RunDir(tmp_path / "run"), tmp_path / "run" / "lock"
     here = socket.gethostname()

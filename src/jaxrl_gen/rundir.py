@@ -179,6 +179,14 @@ class RunDir:
     def has_checkpoint(self) -> bool:
         return (self.path / "checkpoint" / "meta.json").exists()
 
+    def finished(self) -> bool:
+        """Whether the checkpoint covers every chunk of the stored config's budget (an interrupted run,
+        or one without a checkpoint, is not finished; ``--resume --total-steps`` can still extend one)."""
+        if not self.has_checkpoint():
+            return False
+        meta = json.loads((self.path / "checkpoint" / "meta.json").read_text())
+        return int(meta["next_chunk"]) >= self.read_config()[0].num_chunks
+
     def load_checkpoint(self, template: Any) -> tuple[Any, dict[str, Any]]:
         """The saved state in ``template``'s structure. Top-level fields that a newer version added
         (absent from an older checkpoint) keep the template's (freshly initialised) values."""

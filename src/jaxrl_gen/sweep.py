@@ -326,7 +326,7 @@ def run_sweep(base: Config, dims: list[Dim], samples: int | None, out: str | Pat
         pdir = out / f"part-{k:03d}"
         rd = RunDir(pdir)
         if resume and rd.has_checkpoint():
-            if json.loads((pdir / "checkpoint" / "meta.json").read_text())["next_chunk"] >= cfg.num_chunks:
+            if rd.finished():
                 continue
             s = train_run(cfg, pdir, resume=True, progress=progress, hparams=hp, run_info=info)
         else:
