@@ -184,13 +184,15 @@ class RunDir:
         or one without a checkpoint, is not finished; ``--resume --total-steps`` can still extend one)."""
         if not self.has_checkpoint():
             return False
-        meta = json.loads((self.path / "checkpoint" / "meta.json").read_text())
-        return int(meta["next_chunk"]) >= self.read_config()[0].num_chunks
+        return int(self._checkpoint_meta()["next_chunk"]) >= self.read_config()[0].num_chunks
+
+    def _checkpoint_meta(self) -> dict[str, Any]:
+        return json.loads((self.path / "checkpoint" / "meta.json").read_text())
 
     def load_checkpoint(self, template: Any) -> tuple[Any, dict[str, Any]]:
         """The saved state in ``template``'s structure. Top-level fields that a newer version added
         (absent from an older checkpoint) keep the template's (freshly initialised) values."""
-        meta = json.loads((self.path / "checkpoint" / "meta.json").read_text())
+        meta = self._checkpoint_meta()
         saved = serialization.msgpack_restore((self.path / "checkpoint" / "state.msgpack").read_bytes())
         fresh = serialization.to_state_dict(template)
         if isinstance(saved, dict) and isinstance(fresh, dict):

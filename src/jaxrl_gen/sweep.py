@@ -325,12 +325,9 @@ def run_sweep(base: Config, dims: list[Dim], samples: int | None, out: str | Pat
         info = [dict(info[i], run=j, pad=j >= hi - lo) for j, i in enumerate(sel)]
         pdir = out / f"part-{k:03d}"
         rd = RunDir(pdir)
-        if resume and rd.has_checkpoint():
-            if rd.finished():
-                continue
-            s = train_run(cfg, pdir, resume=True, progress=progress, hparams=hp, run_info=info)
-        else:
-            s = train_run(cfg, pdir, progress=progress, hparams=hp, run_info=info)
+        if resume and rd.finished():
+            continue
+        s = train_run(cfg, pdir, resume=resume and rd.has_checkpoint(), progress=progress, hparams=hp, run_info=info)
         summaries.append(s)
         if s.interrupted:
             return {"interrupted": True, "dir": out, "settings": settings}
