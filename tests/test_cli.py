@@ -57,6 +57,14 @@ def test_config_file_typo_and_unknown_option(tmp_path, capsys):
     assert main(["--config", str(tmp_path / "missing.toml")]) == 2
 
 
+def test_resume_from_a_mistyped_path_exits_2_and_creates_nothing(tmp_path, capsys):
+    typo = tmp_path / "runs" / "mine-typo"
+    assert main(["--resume", str(typo)]) == 2
+    assert "is not a run directory (no config.json)" in capsys.readouterr().err
+    assert not (tmp_path / "runs").exists()
+    assert not RunDir(typo).finished() and not RunDir(typo).has_checkpoint() and not typo.exists()
+
+
 def test_unknown_flag_exits_2():
     r = _cli("--learning-rate", "0.1", timeout=60)
     assert r.returncode == 2 and "unrecognized arguments" in r.stderr
@@ -117,6 +125,7 @@ def test_run_dir_lock_refuses_a_live_writer_and_takes_over_a_dead_ones(tmp_path,
     from jaxrl_gen.rundir import RunDirBusy
 
     rd, lock = RunDir(tmp_path / "run"), tmp_path / "run" / "lock"
+    lock.parent.mkdir()
     here = socket.gethostname()
     other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
     try:

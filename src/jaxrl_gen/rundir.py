@@ -83,9 +83,12 @@ def _read_jsonl(path: Path) -> list[dict[str, Any]]:
 
 
 class RunDir:
+    """One run's directory: its lock, config, metrics rows and checkpoint. Opening one creates
+    nothing; the directory is made by the first write (the lock, the config, metrics rows or a
+    checkpoint), so reading a mistyped path fails without leaving an empty folder behind."""
+
     def __init__(self, path: str | Path):
         self.path = Path(path)
-        self.path.mkdir(parents=True, exist_ok=True)
 
     @property
     def metrics_path(self) -> Path:
@@ -106,6 +109,7 @@ class RunDir:
         it. A lock left by a process that is gone (a crash, a kill -9) or unreadable is taken over;
         one written on another host (a run directory copied between machines) is taken over with a
         warning, as that process cannot be checked from here."""
+        self.path.mkdir(parents=True, exist_ok=True)
         path, host = self.path / "lock", socket.gethostname()
         for _ in range(3):
             try:
@@ -143,6 +147,7 @@ class RunDir:
     # ---------------------------------------------------------------- config
     def write_config(self, cfg: Config, extra: dict[str, Any] | None = None) -> None:
         data = {"config": cfg.to_dict(), **(extra or {})}
+        self.path.mkdir(parents=True, exist_ok=True)
         _atomic_write(self.path / "config.json", json.dumps(data, indent=2).encode())
 
     def read_config(self) -> tuple[Config, dict[str, Any]]:
@@ -154,6 +159,7 @@ class RunDir:
 
     # ---------------------------------------------------------------- metrics
     def append_metrics(self, rows: list[dict[str, Any]]) -> None:
+        self.path.mkdir(parents=True, exist_ok=True)
         with open(self.metrics_path, "a") as f:
             for r in rows:
                 f.write(json.dumps(r) + "\n")
@@ -172,7 +178,7 @@ class RunDir:
     # ---------------------------------------------------------------- checkpoints
     def save_checkpoint(self, state: Any, meta: dict[str, Any]) -> None:
         state = jax.device_get(state)
-        (self.path / "checkpoint").mkdir(exist_ok=True)  # here, not on open: a reader leaves a results folder as it is
+        (self.path / "checkpoint").mkdir(parents=True, exist_ok=True)  # on write, not on open: a reader leaves a results folder as it is
         _atomic_write(self.path / "checkpoint" / "state.msgpack", serialization.to_bytes(state))
         _atomic_write(self.path / "checkpoint" / "meta.json", json.dumps(meta).encode())
 
