@@ -164,7 +164,7 @@ def test_run_summary_counts_goal_reaches_windows_distinct_states_and_last_evals(
     s = A.run_summary(rows, windows=3)
     assert s["frames_per_seed"] == 600 and s["seeds"] == 2 and s["episodes"] == 17
     assert s["successes"] == 6 and s["per_window"] == [2, 3, 1] and s["per_seed"] == [3, 3]
-    # first sixth (frames 1-100): 10; middle (301-400): 20; last (501-600): (40*4 + 60*4) / 8 = 50
+    # sixth 1 (frames 1-100): 10; sixth 4 (301-400): 20; sixth 6 (501-600): (40*4 + 60*4) / 8 = 50
     assert s["distinct_states"] == [10.0, 20.0, 50.0]
     assert s["last_eval"] == [[0.5, 0.75], [None, None]]
     # a common span of 300 frames: the rows past it are dropped, the windows are 100 frames each

@@ -601,8 +601,8 @@ def run_summary(rows: list[dict[str, Any]], windows: int = 8, frames: int | None
     """What a sparse-reward run did, from its metrics rows (all seeds of setting 0 together): frames
     per seed, goal reaches (``train/success`` x ``train/episodes`` summed) over all training episodes,
     in ``windows`` equal spans of frames and per seed, the mean distinct states per finished episode
-    (the bonus's ``*/distinct_states``, weighted by episodes) in the first, middle and last sixth of
-    the frames, and each seed's last evaluation success on training and held-out levels.
+    (the bonus's ``*/distinct_states``, weighted by episodes) in the first, fourth ("middle") and
+    last sixth of the frames, and each seed's last evaluation success on training and held-out levels.
     ``frames`` fixes the span (rows past it are dropped) so that runs of different lengths are
     counted in the same windows; by default it is the run's own last ``env_steps``."""
     rows = [r for r in rows if r.get("setting", 0) == 0]
@@ -620,7 +620,7 @@ def run_summary(rows: list[dict[str, Any]], windows: int = 8, frames: int | None
     per_seed_hits = {s: 0.0 for s in seeds}
     episodes = 0.0
     dkey = next((k for r in rows[:50] for k in r if k.endswith("/distinct_states")), None)
-    dist = np.zeros((3, 2))  # first / middle / last sixth: (sum of episode-weighted values, episodes)
+    dist = np.zeros((3, 2))  # sixths 1 / 4 / 6: (sum of episode-weighted values, episodes)
     last_eval: dict[int, list[Any]] = {s: [None, None] for s in seeds}
     for r in sorted(rows, key=lambda r: r["env_steps"]):
         n = _num(r.get("train/episodes")) or 0.0
@@ -649,8 +649,8 @@ def summary_markdown(run_dirs: Sequence[str | Path], labels: Sequence[str] | Non
     if labels is not None and len(labels) != len(run_dirs):
         raise ValueError(f"{len(labels)} labels for {len(run_dirs)} run directories")
     lines = ["| run | frames per seed | successes / training episodes (all seeds) | successes per "
-             f"1/{windows} of the frames | per seed | distinct states per episode, first / middle / last "
-             "sixth | last eval success, train / held-out levels (per seed) |", "|---|---:|---|---|---|---|---|"]
+             f"1/{windows} of the frames | per seed | distinct states per episode, sixths 1 / 4 / 6 "
+             "(episode-weighted) | last eval success, train / held-out levels (per seed) |", "|---|---:|---|---|---|---|---|"]
     for i, d in enumerate(run_dirs):
         d = Path(d)
         s = run_summary(_metrics(d), windows, frames)
