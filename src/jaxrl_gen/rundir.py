@@ -52,6 +52,8 @@ def _clean(v: Any) -> Any:
 
 
 def _atomic_write(path: Path, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file and a rename, making missing parents."""
+    path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(path.name + ".tmp")
     with open(tmp, "wb") as f:
         f.write(data)
@@ -147,7 +149,6 @@ class RunDir:
     # ---------------------------------------------------------------- config
     def write_config(self, cfg: Config, extra: dict[str, Any] | None = None) -> None:
         data = {"config": cfg.to_dict(), **(extra or {})}
-        self.path.mkdir(parents=True, exist_ok=True)
         _atomic_write(self.path / "config.json", json.dumps(data, indent=2).encode())
 
     def read_config(self) -> tuple[Config, dict[str, Any]]:
@@ -178,7 +179,6 @@ class RunDir:
     # ---------------------------------------------------------------- checkpoints
     def save_checkpoint(self, state: Any, meta: dict[str, Any]) -> None:
         state = jax.device_get(state)
-        (self.path / "checkpoint").mkdir(parents=True, exist_ok=True)  # on write, not on open: a reader leaves a results folder as it is
         _atomic_write(self.path / "checkpoint" / "state.msgpack", serialization.to_bytes(state))
         _atomic_write(self.path / "checkpoint" / "meta.json", json.dumps(meta).encode())
 
