@@ -177,6 +177,31 @@ def test_run_summary_counts_goal_reaches_windows_distinct_states_and_last_evals(
         A.run_summary(rows, frames=50)
 
 
+def test_summary_metrics_columns_are_sixth_means_and_bonus_names_each_runs_own_prefix(tmp_path, capsys):
+    """``--metrics``: the plain mean of each key's logged values per sixth (1, 4, 6) over all seeds;
+    ``bonus/KEY`` reads the run's own bonus prefix; a key no run logged is an error naming the keys."""
+    nan = float("nan")
+    rows = [{"env_steps": 100 * (i + 1), "run": r, "ride/reward": v, "loss/entropy": 1.0 + i}
+            for i, vals in enumerate([(0.1, 0.3), (5.0, 5.0), (9.0, 9.0), (0.2, nan), (7.0, 7.0), (0.4, 0.6)])
+            for r, v in enumerate(vals)]
+    m = A.sixth_means(rows, ["ride/reward", "loss/entropy", "absent"])
+    assert np.allclose(m["ride/reward"], [0.2, 0.2, 0.5]) and m["loss/entropy"] == [1.0, 4.0, 6.0]
+    assert m["absent"] == [None, None, None]
+    # a span of 300: sixths 1-50 (no log), 151-200, 251-300
+    assert A.sixth_means(rows, ["ride/reward"], frames=300)["ride/reward"] == [None, 5.0, 9.0]
+    for name, bonus in (("a", "ride"), ("b", "none")):
+        (tmp_path / name).mkdir()
+        (tmp_path / name / "config.json").write_text(json.dumps({"config": {"bonus": bonus}}))
+        (tmp_path / name / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    dirs = [str(tmp_path / "a"), str(tmp_path / "b")]
+    assert A.main(["summary", *dirs, "--metrics", "bonus/reward", "loss/entropy"]) == 0
+    head, _, a, b = capsys.readouterr().out.splitlines()
+    assert head.endswith("| bonus/reward, sixths 1 / 4 / 6 | loss/entropy, sixths 1 / 4 / 6 |")
+    assert a.endswith("| 0.2 / 0.2 / 0.5 | 1 / 4 / 6 |") and b.endswith("| — / — / — | 1 / 4 / 6 |")
+    with pytest.raises(ValueError, match="no run logged bonus/rewrd; logged keys: env_steps, loss/entropy"):
+        A.summary_markdown(dirs, metrics=["bonus/rewrd"])
+
+
 def test_read_metrics_falls_back_to_the_gzipped_results_copy_but_a_live_run_dir_does_not(tmp_path):
     """Results folders keep ``metrics.jsonl.gz``: the readers take it where ``metrics.jsonl`` is absent
     (a cut last line still drops only itself); a live run directory reads its own file only."""

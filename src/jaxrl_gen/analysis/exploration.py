@@ -597,6 +597,43 @@ def frames_to(rows: list[dict[str, Any]], key: str, threshold: float, smooth: in
     return out
 
 
+SIXTHS = (0, 3, 5)  # the first, fourth ("middle") and last sixth of the frames
+
+
+def _sixth(env_steps: int, frames: int) -> int | None:
+    """Index in :data:`SIXTHS` of the sixth of ``frames`` that ``env_steps`` falls in, or None."""
+    k = int(6 * (env_steps - 1) // frames)
+    return SIXTHS.index(k) if k in SIXTHS else None
+
+
+def _span(rows: list[dict[str, Any]], frames: int | None) -> tuple[list[dict[str, Any]], int]:
+    """Setting 0's rows at or before ``frames`` (all rows where None) and the span: ``frames``, or
+    the rows' last ``env_steps``."""
+    rows = [r for r in rows if r.get("setting", 0) == 0]
+    if frames is not None:
+        if frames <= 0:
+            raise ValueError(f"frames must be positive, got {frames}")
+        rows = [r for r in rows if r["env_steps"] <= frames]
+    if not rows:
+        raise ValueError("no metrics rows" + (f" at or before {frames:,} frames" if frames is not None else ""))
+    return rows, frames or max(r["env_steps"] for r in rows)
+
+
+def sixth_means(rows: list[dict[str, Any]], keys: Sequence[str], frames: int | None = None) -> dict[str, list[float | None]]:
+    """``{key: [mean in sixth 1, 4, 6]}``: the plain mean over all seeds' logged values of each
+    metric (per-update means such as ``ride/reward`` or ``loss/entropy``) in the first, fourth and
+    last sixth of the frames (``frames`` as in :func:`run_summary`); None where nothing was logged."""
+    rows, frames = _span(rows, frames)
+    acc = {k: np.zeros((len(SIXTHS), 2)) for k in keys}
+    for r in rows:
+        i = _sixth(r["env_steps"], frames)
+        for k in keys:
+            v = _num(r.get(k))
+            if i is not None and v is not None:
+                acc[k][i] += (v, 1.0)
+    return {k: [float(a / b) if b else None for a, b in acc[k]] for k in keys}
+
+
 def run_summary(rows: list[dict[str, Any]], windows: int = 8, frames: int | None = None) -> dict[str, Any]:
     """What a sparse-reward run did, from its metrics rows (all seeds of setting 0 together): frames
     per seed, goal reaches (``train/success`` x ``train/episodes`` summed) over all training episodes,
@@ -605,15 +642,8 @@ def run_summary(rows: list[dict[str, Any]], windows: int = 8, frames: int | None
     last sixth of the frames, and each seed's last evaluation success on training and held-out levels.
     ``frames`` fixes the span (rows past it are dropped) so that runs of different lengths are
     counted in the same windows; by default it is the run's own last ``env_steps``."""
-    rows = [r for r in rows if r.get("setting", 0) == 0]
-    if frames is not None:
-        if frames <= 0:
-            raise ValueError(f"frames must be positive, got {frames}")
-        rows = [r for r in rows if r["env_steps"] <= frames]
-    if not rows:
-        raise ValueError("no metrics rows" + (f" at or before {frames:,} frames" if frames is not None else ""))
+    rows, frames = _span(rows, frames)
     seen = max(r["env_steps"] for r in rows)
-    frames = frames or seen
     seeds = sorted({r.get("run", 0) for r in rows})
     span = frames / windows
     hits = np.zeros(windows)
@@ -630,9 +660,9 @@ def run_summary(rows: list[dict[str, Any]], windows: int = 8, frames: int | None
             hits[min(int((r["env_steps"] - 1) // span), windows - 1)] += succ * n
             per_seed_hits[r.get("run", 0)] += succ * n
         d = _num(r.get(dkey)) if dkey else None
-        sixth = int(6 * (r["env_steps"] - 1) // frames)
-        if d is not None and n and sixth in (0, 3, 5):
-            dist[(0, 3, 5).index(sixth)] += (d * n, n)
+        sixth = _sixth(r["env_steps"], frames)
+        if d is not None and n and sixth is not None:
+            dist[sixth] += (d * n, n)
         for i, k in enumerate(("eval_train/success", "eval_test/success")):
             v = _num(r.get(k))
             if v is not None:
@@ -643,22 +673,49 @@ def run_summary(rows: list[dict[str, Any]], windows: int = 8, frames: int | None
             "distinct_states": [float(a / b) if b else None for a, b in dist], "last_eval": list(last_eval.values())}
 
 
+def _resolve_metric(key: str, run_dir: Path) -> str:
+    """``key`` with a leading ``bonus/`` replaced by the run's bonus name (the prefix its intrinsic
+    reward logs under: ``ride/``, ``count/``, ...), so one column serves runs of different bonuses."""
+    if not key.startswith("bonus/"):
+        return key
+    bonus = _read_json(run_dir / "config.json").get("config", {}).get("bonus", "none")
+    return f"{bonus}/{key[len('bonus/'):]}"
+
+
 def summary_markdown(run_dirs: Sequence[str | Path], labels: Sequence[str] | None = None, windows: int = 8,
-                     frames: int | None = None) -> str:
-    """A markdown table of :func:`run_summary` per run directory (``frames``: a common span)."""
+                     frames: int | None = None, metrics: Sequence[str] = ()) -> str:
+    """A markdown table of :func:`run_summary` per run directory (``frames``: a common span), with
+    one more column per key of ``metrics``: its :func:`sixth_means` (``bonus/...`` names the run's
+    own bonus metric; a key that no run logged is an error that lists the logged keys)."""
     if labels is not None and len(labels) != len(run_dirs):
         raise ValueError(f"{len(labels)} labels for {len(run_dirs)} run directories")
+    head = "".join(f" {k}, sixths 1 / 4 / 6 |" for k in metrics)
     lines = ["| run | frames per seed | successes / training episodes (all seeds) | successes per "
              f"1/{windows} of the frames | per seed | distinct states per episode, sixths 1 / 4 / 6 "
-             "(episode-weighted) | last eval success, train / held-out levels (per seed) |", "|---|---:|---|---|---|---|---|"]
+             "(episode-weighted) | last eval success, train / held-out levels (per seed) |" + head,
+             "|---|---:|---|---|---|---|---|" + "---|" * len(metrics)]
+    found, logged = {k: False for k in metrics}, set()
     for i, d in enumerate(run_dirs):
         d = Path(d)
-        s = run_summary(_metrics(d), windows, frames)
+        rows = _metrics(d)
+        s = run_summary(rows, windows, frames)
         lab = labels[i] if labels else d.name
         dist = " / ".join("—" if v is None else f"{v:.0f}" for v in s["distinct_states"])
         ev = ", ".join("/".join("—" if v is None else f"{v:.2f}" for v in e) for e in s["last_eval"])
+        keys = [_resolve_metric(k, d) for k in metrics]
+        means = sixth_means(rows, keys, frames)
+        extra = ""
+        for k, rk in zip(metrics, keys):
+            found[k] |= any(v is not None for v in means[rk])
+            extra += " " + " / ".join("—" if v is None else f"{v:.3g}" for v in means[rk]) + " |"
+        logged |= {k for r in rows[:50] for k in r}
         lines.append(f"| {lab} | {s['frames_per_seed'] / 1e6:.2f}M | {s['successes']:,} / {s['episodes']:,} | "
-                     f"{', '.join(map(str, s['per_window']))} | {', '.join(map(str, s['per_seed']))} | {dist} | {ev} |")
+                     f"{', '.join(map(str, s['per_window']))} | {', '.join(map(str, s['per_seed']))} | {dist} | {ev} |"
+                     + extra)
+    missing = [k for k, ok in found.items() if not ok]
+    if missing:
+        raise ValueError(f"no run logged {', '.join(missing)}; logged keys: {', '.join(sorted(logged))} "
+                         "(bonus/KEY names each run's own bonus prefix)")
     return "\n".join(lines) + "\n"
 
 
@@ -800,6 +857,9 @@ def _summary_parser() -> argparse.ArgumentParser:
     p.add_argument("--windows", type=int, default=8, help="equal spans of frames to count successes in")
     p.add_argument("--frames", type=int, help="count every run over its first FRAMES frames per seed (the same "
                                               "windows for runs of different lengths; default: each run's own)")
+    p.add_argument("--metrics", nargs="+", default=[], metavar="KEY",
+                   help="also the mean of each metric in sixths 1, 4 and 6 of the frames (e.g. loss/entropy, "
+                        "bonus_norm/return_std; bonus/reward_left is the run's own bonus's reward_left)")
     return p
 
 
@@ -808,7 +868,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         if argv and argv[0] == "summary":
             a = _summary_parser().parse_args(argv[1:])
-            print(summary_markdown(a.run_dirs, a.labels, max(1, a.windows), a.frames), end="")
+            print(summary_markdown(a.run_dirs, a.labels, max(1, a.windows), a.frames, a.metrics), end="")
             return 0
         if argv and argv[0] == "curves":
             a = _curves_parser().parse_args(argv[1:])
