@@ -10,6 +10,7 @@ from conftest import tiny
 
 from jaxrl_gen.algos.core import Algorithm, Trainer, batch_hparams, run_keys
 from jaxrl_gen.algos.plugins import OBS_TRANSFORMS, IntrinsicReward, LossTerm
+from jaxrl_gen.config import ConfigError
 
 leaves = jax.tree_util.tree_leaves
 
@@ -223,7 +224,6 @@ def test_return_normalize_matches_a_numpy_discounted_return():
 
 def test_bonus_norm_bad_combinations_are_rejected():
     from jaxrl_gen.algos.registry import validate
-    from jaxrl_gen.config import ConfigError
 
     with pytest.raises(ConfigError, match="reward_norm=false"):
         validate(tiny(bonus_norm="total", reward_norm=True))
@@ -269,6 +269,25 @@ def test_separate_value_net_updates_on_its_own_schedule():
     s_even, m_even = step(s, hp1, jnp.int32(2))
     assert not _same(s.params["value"], s_even.params["value"]) and np.isfinite(m_even["loss/value"])
     assert set(s.opt_state) == {"policy", "value"}
+
+
+def test_target_kl_skips_the_minibatches_after_the_kl_passes_it():
+    """target_kl 0 (off) and a huge one give the same update; a tiny one applies only the first
+    minibatch (its KL to the rollout policy is 0) and skips the other 3 of 2 epochs x 2 minibatches."""
+    cfg = tiny(num_seeds=1)
+    trainer = Trainer(cfg)
+    hp = jax.tree_util.tree_map(lambda x: x[0], batch_hparams(cfg))
+    s = jax.tree_util.tree_map(lambda x: x[0], trainer.init(run_keys(cfg), batch_hparams(cfg)))
+    step = jax.jit(trainer.update_step)
+    s_off, m_off = step(s, hp, jnp.int32(0))
+    s_big, m_big = step(s, hp.replace(target_kl=jnp.float32(1e9)), jnp.int32(0))
+    s_one, m_one = step(s, hp.replace(target_kl=jnp.float32(1e-12)), jnp.int32(0))
+    assert _same(s_off.params, s_big.params) and float(m_off["loss/kl_stopped"]) == 0.0 == float(m_big["loss/kl_stopped"])
+    assert float(m_one["loss/kl_stopped"]) == 0.75
+    assert not _same(s_one.params, s.params) and not _same(s_one.params, s_off.params)
+    assert float(m_one["loss/approx_kl"]) > 0.0
+    with pytest.raises(ConfigError, match="'target_kl' must be >= 0"):
+        Trainer(tiny(target_kl=-0.1))
 
 
 # ---------------------------------------------------------------- (e) recurrent carry

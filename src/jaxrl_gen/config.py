@@ -95,6 +95,8 @@ class Config:
     vf_coef: float = _f(0.5, "value loss coefficient", traced=True)
     ent_coef: float = _f(0.01, "entropy bonus coefficient", traced=True)
     max_grad_norm: float = _f(0.5, "global gradient-norm clip", traced=True)
+    target_kl: float = _f(0.0, "skip the rest of an update's policy minibatches once one's approx KL to the rollout "
+                                "policy exceeds this (0 = off)", traced=True)
     ext_coef: float = _f(1.0, "extrinsic reward coefficient (0 = exploration only)", traced=True)
     int_coef: float = _f(0.0, "intrinsic reward coefficient", traced=True)
     coefs: dict = _f({}, "algorithm-specific traced coefficients, e.g. {aug_coef = 0.1}")
@@ -147,6 +149,7 @@ class HParams:
     vf_coef: jnp.ndarray
     ent_coef: jnp.ndarray
     max_grad_norm: jnp.ndarray
+    target_kl: jnp.ndarray
     ext_coef: jnp.ndarray
     int_coef: jnp.ndarray
     coefs: dict

@@ -453,8 +453,12 @@ class Trainer:
         # GAE targets depend only on the rollout: once per phase; V-trace uses the current policy
         fixed = self._targets(state.params, traj, hp) if self.cfg.advantage == "gae" else None
 
+        # target_kl: a minibatch whose pre-step KL to the rollout policy exceeds it is not applied, nor any after it
+        # in this phase (policy phases only: the value phase does not move the policy)
+        kl_gate = phase.kind != "value"
+
         def epoch(carry, k):
-            params, opt_state, terms = carry
+            params, opt_state, terms, stop = carry
             k_perm, k_mb = jax.random.split(k)
             batch = {k2: traj[k2] for k2 in ("obs", "action", "logp", "value", "reset", "done", "carry0")}
             for name in ("raw_obs", "next_obs"):
@@ -469,7 +473,7 @@ class Trainer:
                 mbs = self._minibatches(k_perm, batch)
 
             def mb_step(carry, x):
-                params, opt_state, terms = carry
+                params, opt_state, terms, stop = carry
                 mb, k3 = x
                 train_p = {g: params[g] for g in phase.groups}
                 frozen = {g: sg(p) for g, p in params.items() if g not in phase.groups}
@@ -487,14 +491,20 @@ class Trainer:
                         upd, s_own = term_opts[t.name].update(g_own[t.name], s_own, p_own)
                         p_own = optax.apply_updates(p_own, upd)
                     new_terms[t.name] = (p_own, s_own)
-                return (params, opt_state, new_terms), metrics
+                if kl_gate:
+                    stop = stop | ((hp.target_kl > 0) & (metrics["loss/approx_kl"] > hp.target_kl))
+                    metrics["loss/kl_stopped"] = stop.astype(jnp.float32)
+                    new = (params, opt_state, new_terms)
+                    params, opt_state, new_terms = jax.tree_util.tree_map(
+                        lambda n, o: jnp.where(stop, o, n), new, carry[:3])
+                return (params, opt_state, new_terms, stop), metrics
 
             keys = jax.random.split(k_mb, self.cfg.num_minibatches)
-            carry, metrics = jax.lax.scan(mb_step, (params, opt_state, terms), (mbs, keys))
+            carry, metrics = jax.lax.scan(mb_step, (params, opt_state, terms, stop), (mbs, keys))
             return carry, jax.tree_util.tree_map(jnp.mean, metrics)
 
-        (params, opt_state, terms), metrics = jax.lax.scan(
-            epoch, (state.params, state.opt_state, state.terms), jax.random.split(key, phase.epochs)
+        (params, opt_state, terms, _), metrics = jax.lax.scan(
+            epoch, (state.params, state.opt_state, state.terms, jnp.zeros((), bool)), jax.random.split(key, phase.epochs)
         )
         return state.replace(params=params, opt_state=opt_state, terms=terms), jax.tree_util.tree_map(jnp.mean, metrics)
 

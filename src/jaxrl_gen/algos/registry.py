@@ -80,6 +80,8 @@ def validate(cfg: Config) -> None:
                  "value_epochs", "value_every"):
         if getattr(cfg, name) < 1:
             raise ConfigError(f"option {name!r} must be >= 1, got {getattr(cfg, name)}")
+    if cfg.target_kl < 0:
+        raise ConfigError(f"option 'target_kl' must be >= 0 (0 = off), got {cfg.target_kl}")
     if cfg.level_pool < 0:
         raise ConfigError(f"option 'level_pool' must be >= 0 (0 = off), got {cfg.level_pool}")
     if cfg.level_pool > 0 and cfg.reset_ratio > 1:
