@@ -673,13 +673,14 @@ def run_summary(rows: list[dict[str, Any]], windows: int = 8, frames: int | None
             "distinct_states": [float(a / b) if b else None for a, b in dist], "last_eval": list(last_eval.values())}
 
 
-def _resolve_metric(key: str, run_dir: Path) -> str:
-    """``key`` with a leading ``bonus/`` replaced by the run's bonus name (the prefix its intrinsic
-    reward logs under: ``ride/``, ``count/``, ...), so one column serves runs of different bonuses."""
-    if not key.startswith("bonus/"):
-        return key
+def _resolve_metrics(keys: Sequence[str], run_dir: Path) -> list[str]:
+    """``keys`` with a leading ``bonus/`` replaced by the run's bonus name (the prefix its intrinsic
+    reward logs under: ``ride/``, ``count/``, ...), so one column serves runs of different bonuses;
+    the run's config is read once, and only if some key needs it."""
+    if not any(k.startswith("bonus/") for k in keys):
+        return list(keys)
     bonus = _read_json(run_dir / "config.json").get("config", {}).get("bonus", "none")
-    return f"{bonus}/{key[len('bonus/'):]}"
+    return [f"{bonus}/{k[len('bonus/'):]}" if k.startswith("bonus/") else k for k in keys]
 
 
 def summary_markdown(run_dirs: Sequence[str | Path], labels: Sequence[str] | None = None, windows: int = 8,
@@ -702,7 +703,7 @@ def summary_markdown(run_dirs: Sequence[str | Path], labels: Sequence[str] | Non
         lab = labels[i] if labels else d.name
         dist = " / ".join("—" if v is None else f"{v:.0f}" for v in s["distinct_states"])
         ev = ", ".join("/".join("—" if v is None else f"{v:.2f}" for v in e) for e in s["last_eval"])
-        keys = [_resolve_metric(k, d) for k in metrics]
+        keys = _resolve_metrics(metrics, d)
         means = sixth_means(rows, keys, frames)
         extra = ""
         for k, rk in zip(metrics, keys):
