@@ -273,7 +273,8 @@ def test_separate_value_net_updates_on_its_own_schedule():
 
 def test_target_kl_skips_the_minibatches_after_the_kl_passes_it():
     """target_kl 0 (off) and a huge one give the same update; a tiny one applies only the first
-    minibatch (its KL to the rollout policy is 0) and skips the other 3 of 2 epochs x 2 minibatches."""
+    minibatch (its KL to the rollout policy is 0) and skips the other 3 of 2 epochs x 2 minibatches.
+    ``loss/approx_kl_max`` is the largest pre-step KL of the update."""
     cfg = tiny(num_seeds=1)
     trainer = Trainer(cfg)
     hp = jax.tree_util.tree_map(lambda x: x[0], batch_hparams(cfg))
@@ -286,6 +287,8 @@ def test_target_kl_skips_the_minibatches_after_the_kl_passes_it():
     assert float(m_one["loss/kl_stopped"]) == 0.75
     assert not _same(s_one.params, s.params) and not _same(s_one.params, s_off.params)
     assert float(m_one["loss/approx_kl"]) > 0.0
+    # the max over minibatch steps is logged beside the mean: the first step's KL is 0, so it is the larger
+    assert float(m_off["loss/approx_kl_max"]) > float(m_off["loss/approx_kl"]) > 0.0
     with pytest.raises(ConfigError, match="'target_kl' must be >= 0"):
         Trainer(tiny(target_kl=-0.1))
 

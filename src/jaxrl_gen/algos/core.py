@@ -114,6 +114,12 @@ def nanmean(x: jax.Array, mask: jax.Array) -> jax.Array:
     return jnp.where(n > 0, jnp.where(mask, x, 0.0).sum() / jnp.maximum(n, 1), jnp.nan)
 
 
+def _reduce_steps(metrics: dict[str, jax.Array]) -> dict[str, jax.Array]:
+    """Metrics over a phase's minibatch steps (leading axis): the mean, but the max for ``*_max`` keys, so that
+    one minibatch's KL spike is not diluted by the rest of the update."""
+    return {k: (jnp.max(v) if k.endswith("_max") else jnp.mean(v)) for k, v in metrics.items()}
+
+
 def _phase_metrics(kind: str, m: dict[str, jax.Array]) -> dict[str, jax.Array]:
     """A policy phase reports no value loss and a value phase only its value loss."""
     if kind == "policy":
@@ -492,6 +498,7 @@ class Trainer:
                         p_own = optax.apply_updates(p_own, upd)
                     new_terms[t.name] = (p_own, s_own)
                 if kl_gate:
+                    metrics["loss/approx_kl_max"] = metrics["loss/approx_kl"]
                     stop = stop | ((hp.target_kl > 0) & (metrics["loss/approx_kl"] > hp.target_kl))
                     metrics["loss/kl_stopped"] = stop.astype(jnp.float32)
                     new = (params, opt_state, new_terms)
@@ -501,12 +508,12 @@ class Trainer:
 
             keys = jax.random.split(k_mb, self.cfg.num_minibatches)
             carry, metrics = jax.lax.scan(mb_step, (params, opt_state, terms, stop), (mbs, keys))
-            return carry, jax.tree_util.tree_map(jnp.mean, metrics)
+            return carry, _reduce_steps(metrics)
 
         (params, opt_state, terms, _), metrics = jax.lax.scan(
             epoch, (state.params, state.opt_state, state.terms, jnp.zeros((), bool)), jax.random.split(key, phase.epochs)
         )
-        return state.replace(params=params, opt_state=opt_state, terms=terms), jax.tree_util.tree_map(jnp.mean, metrics)
+        return state.replace(params=params, opt_state=opt_state, terms=terms), _reduce_steps(metrics)
 
     @staticmethod
     def _return_normalize(state: TrainState, reward: jax.Array, done: jax.Array | None, gamma: jax.Array):
