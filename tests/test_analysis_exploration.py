@@ -140,6 +140,8 @@ def test_frames_to_threshold_per_seed_on_known_rows():
     (t,) = A.frames_to(rows, "m", 0.9).values()
     assert t["frames"] == {0: 300, 1: None, 2: 100} and t["reached"] == 2 and t["runs"] == 3
     assert t["final"] == {0: 1.0, 1: 0.2, 2: 1.0}
+    # run 2 reaches 0.9 at once, falls to 0 and recovers: its lowest after reaching is that 0
+    assert t["lowest"] == {0: (1.0, 300), 1: None, 2: (0.0, 200)}
     # means of the last 2 logs (the first log alone): run 0 -> 0 .25 .75 1, run 2 -> 1 .5 .5 1
     (t2,) = A.frames_to(rows, "m", 0.7, smooth=2).values()
     assert t2["frames"] == {0: 300, 1: None, 2: 100}

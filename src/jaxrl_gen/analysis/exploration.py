@@ -583,17 +583,21 @@ def seed_curves(rows: list[dict[str, Any]], key: str, smooth: int = 1, episodes:
 
 def frames_to(rows: list[dict[str, Any]], key: str, threshold: float, smooth: int = 1,
               episodes: int = 0) -> dict[Any, dict[str, Any]]:
-    """``{setting: {runs, reached, frames, final}}``: per run (seed), the first ``env_steps`` at
-    which the smoothed metric is >= ``threshold`` (None if never), and its last smoothed value."""
+    """``{setting: {runs, reached, frames, final, lowest}}``: per run (seed), the first ``env_steps``
+    at which the smoothed metric is >= ``threshold`` (None if never), its last smoothed value, and
+    ``lowest``: ``(value, env_steps)`` of its lowest smoothed value from that point on (None if never
+    reached), which tells a run that stayed solved from one that collapsed after solving."""
     out = {}
     for g, runs in per_seed(rows, key, smooth, episodes).items():
-        frames, final = {}, {}
+        frames, final, lowest = {}, {}, {}
         for run, (xs, vals) in sorted(runs.items()):
             hit = np.nonzero(vals >= threshold)[0]
             frames[run] = int(xs[hit[0]]) if len(hit) else None
             final[run] = float(vals[-1])
+            low = hit[0] + int(np.argmin(vals[hit[0]:])) if len(hit) else None
+            lowest[run] = None if low is None else (float(vals[low]), int(xs[low]))
         out[g] = {"runs": len(runs), "reached": sum(f is not None for f in frames.values()),
-                  "frames": frames, "final": final}
+                  "frames": frames, "final": final, "lowest": lowest}
     return out
 
 
@@ -730,9 +734,11 @@ def frames_to_markdown(series: list[dict[str, Any]], metric: str, threshold: flo
                        episodes: int = 0) -> str:
     """A table of :func:`frames_to` per run directory (and setting)."""
     lines = [f"Frames per run until `{metric}` ({_smoothing(smooth, episodes)}) first reaches "
-             f"{threshold:g}; mean over the seeds that reached it.", "",
-             "| run | env | seeds reached | frames to threshold (mean) | per seed | final value (mean ± std) |",
-             "|---|---|---|---:|---|---|"]
+             f"{threshold:g}; mean over the seeds that reached it. Lowest after: each seed's lowest value from "
+             "then on (at frames).", "",
+             "| run | env | seeds reached | frames to threshold (mean) | per seed | final value (mean ± std) "
+             "| lowest after, per seed |",
+             "|---|---|---|---:|---|---|---|"]
     for s in series:
         for g, t in s["frames_to"].items():
             hit = [f for f in t["frames"].values() if f is not None]
@@ -740,8 +746,9 @@ def frames_to_markdown(series: list[dict[str, Any]], metric: str, threshold: flo
             per = ", ".join("—" if f is None else f"{f:,}" for f in t["frames"].values())
             fin = np.array(list(t["final"].values()))
             lab = s["label"] if len(s["frames_to"]) == 1 else f"{s['label']} [setting {g}]"
+            low = ", ".join("—" if v is None else f"{v[0]:.2f} ({v[1] / 1e6:.2f}M)" for v in t["lowest"].values())
             lines.append(f"| {lab} | {s['env']} | {t['reached']}/{t['runs']} | {mean} | {per} | "
-                         f"{fin.mean():.3f} ± {fin.std():.3f} |")
+                         f"{fin.mean():.3f} ± {fin.std():.3f} | {low} |")
     return "\n".join(lines) + "\n"
 
 
