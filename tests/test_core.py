@@ -289,6 +289,8 @@ def test_target_kl_skips_the_minibatches_after_the_kl_passes_it():
     assert float(m_one["loss/approx_kl"]) > 0.0
     # the max over minibatch steps is logged beside the mean: the first step's KL is 0, so it is the larger
     assert float(m_off["loss/approx_kl_max"]) > float(m_off["loss/approx_kl"]) > 0.0
+    # the rollout's advantage std before normalisation (GAE targets are fixed per phase, so any setting gives it)
+    assert float(m_off["loss/adv_std"]) == float(m_one["loss/adv_std"]) > 0.0
     with pytest.raises(ConfigError, match="'target_kl' must be >= 0"):
         Trainer(tiny(target_kl=-0.1))
 

@@ -477,6 +477,7 @@ class Trainer:
                 adv, ret = fixed if fixed is not None else self._targets(params, traj, hp)
                 batch.update(adv=sg(self._norm_adv(adv)), ret=sg(ret))
                 mbs = self._minibatches(k_perm, batch)
+                adv_std = jnp.std(adv)
 
             def mb_step(carry, x):
                 params, opt_state, terms, stop = carry
@@ -508,7 +509,10 @@ class Trainer:
 
             keys = jax.random.split(k_mb, self.cfg.num_minibatches)
             carry, metrics = jax.lax.scan(mb_step, (params, opt_state, terms, stop), (mbs, keys))
-            return carry, _reduce_steps(metrics)
+            metrics = _reduce_steps(metrics)
+            if not self.fused_vtrace and kl_gate:  # the scale that norm_adv divides out (before normalisation)
+                metrics["loss/adv_std"] = adv_std
+            return carry, metrics
 
         (params, opt_state, terms, _), metrics = jax.lax.scan(
             epoch, (state.params, state.opt_state, state.terms, jnp.zeros((), bool)), jax.random.split(key, phase.epochs)
