@@ -470,6 +470,7 @@ class Trainer:
             for name in ("raw_obs", "next_obs"):
                 if name in traj:
                     batch[name] = traj[name]
+            adv_std = None  # the scale that norm_adv divides out, where the advantages are known here
             if self.fused_vtrace:  # one minibatch in rollout order; targets come inside the loss
                 batch.update({k2: traj[k2] for k2 in ("reward", "terminated", "next_value")})
                 mbs = jax.tree_util.tree_map(lambda x: x[None], batch)
@@ -510,7 +511,7 @@ class Trainer:
             keys = jax.random.split(k_mb, self.cfg.num_minibatches)
             carry, metrics = jax.lax.scan(mb_step, (params, opt_state, terms, stop), (mbs, keys))
             metrics = _reduce_steps(metrics)
-            if not self.fused_vtrace and kl_gate:  # the scale that norm_adv divides out (before normalisation)
+            if adv_std is not None and kl_gate:
                 metrics["loss/adv_std"] = adv_std
             return carry, metrics
 

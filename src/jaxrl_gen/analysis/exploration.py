@@ -592,10 +592,12 @@ def frames_to(rows: list[dict[str, Any]], key: str, threshold: float, smooth: in
         frames, final, lowest = {}, {}, {}
         for run, (xs, vals) in sorted(runs.items()):
             hit = np.nonzero(vals >= threshold)[0]
-            frames[run] = int(xs[hit[0]]) if len(hit) else None
             final[run] = float(vals[-1])
-            low = hit[0] + int(np.argmin(vals[hit[0]:])) if len(hit) else None
-            lowest[run] = None if low is None else (float(vals[low]), int(xs[low]))
+            if len(hit):
+                low = hit[0] + int(np.argmin(vals[hit[0]:]))
+                frames[run], lowest[run] = int(xs[hit[0]]), (float(vals[low]), int(xs[low]))
+            else:
+                frames[run], lowest[run] = None, None
         out[g] = {"runs": len(runs), "reached": sum(f is not None for f in frames.values()),
                   "frames": frames, "final": final, "lowest": lowest}
     return out
