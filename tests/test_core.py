@@ -295,6 +295,21 @@ def test_target_kl_skips_the_minibatches_after_the_kl_passes_it():
         Trainer(tiny(target_kl=-0.1))
 
 
+def test_adv_center_false_scales_the_advantages_without_centring():
+    """norm_adv centres and scales; adv_center=false only divides by the std, so signs are kept."""
+    from jaxrl_gen.algos.registry import validate
+
+    adv = jnp.array([0.0, 0.0, 0.0, 2.0])
+    std = float(np.std([0.0, 0.0, 0.0, 2.0])) + 1e-5
+    full = Trainer(tiny())._norm_adv(adv)
+    scaled = Trainer(tiny(adv_center=False))._norm_adv(adv)
+    np.testing.assert_allclose(full, (np.array([0.0, 0.0, 0.0, 2.0]) - 0.5) / std, rtol=1e-6)
+    np.testing.assert_allclose(scaled, np.array([0.0, 0.0, 0.0, 2.0]) / std, rtol=1e-6)
+    np.testing.assert_array_equal(Trainer(tiny(norm_adv=False))._norm_adv(adv), adv)
+    with pytest.raises(ConfigError, match="set norm_adv=true"):
+        validate(tiny(adv_center=False, norm_adv=False))
+
+
 # ---------------------------------------------------------------- (e) recurrent carry
 def test_recurrent_carry_resets_at_episode_start():
     cfg = tiny(algo="ppo-lstm")

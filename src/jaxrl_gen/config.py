@@ -74,6 +74,8 @@ class Config:
                           choices=("clip", "pg"))
     value_clip: bool = _f(True, "clip the value loss around the rollout values")
     norm_adv: bool = _f(True, "normalise advantages over the rollout")
+    adv_center: bool = _f(True, "with norm_adv, subtract the rollout's mean advantage before dividing by its std "
+                          "(false: divide only, so each advantage keeps its sign)")
     obs_norm: bool = _f(False, "normalise observations with running statistics")
     reward_norm: bool = _f(False, "divide rewards by the running std of the discounted return")
     bonus_norm: str = _f("none", "before each update, divide the intrinsic reward by the running std of its "

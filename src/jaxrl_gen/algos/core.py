@@ -421,8 +421,12 @@ class Trainer:
         return pg_adv, vs
 
     def _norm_adv(self, adv: jax.Array) -> jax.Array:
-        """Advantages normalised over the batch they are computed on, where ``norm_adv`` is set."""
-        return (adv - adv.mean()) / (adv.std() + 1e-5) if self.cfg.norm_adv else adv
+        """Advantages normalised over the batch they are computed on, where ``norm_adv`` is set:
+        centred and scaled, or (``adv_center`` false) scaled only, so their signs survive."""
+        if not self.cfg.norm_adv:
+            return adv
+        centred = adv - adv.mean() if self.cfg.adv_center else adv
+        return centred / (adv.std() + 1e-5)
 
     @property
     def fused_vtrace(self) -> bool:

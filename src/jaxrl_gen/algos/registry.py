@@ -90,6 +90,8 @@ def validate(cfg: Config) -> None:
     if cfg.bonus_norm == "total" and cfg.reward_norm:
         raise ConfigError("bonus_norm='total' normalises the summed reward, extrinsic part included; "
                           "set reward_norm=false with it (or use bonus_norm='intrinsic')")
+    if not cfg.adv_center and not cfg.norm_adv:
+        raise ConfigError("adv_center=false chooses how norm_adv normalises; set norm_adv=true with it")
     if cfg.eval_steps < 0:
         raise ConfigError(f"option 'eval_steps' must be >= 0, got {cfg.eval_steps}")
     if any(h < 1 for h in cfg.hidden):
