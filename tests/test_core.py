@@ -310,6 +310,31 @@ def test_adv_center_false_scales_the_advantages_without_centring():
         validate(tiny(adv_center=False, norm_adv=False))
 
 
+def test_adv_std_decay_divides_by_the_bias_corrected_moving_std():
+    """decay 0 divides by the rollout's own std; decay d by sqrt((d v1 + v2) / (1 + d)) at the second update,
+    the bias-corrected moving average of the two rollouts' advantage variances v1, v2."""
+    from jaxrl_gen.algos.registry import validate
+
+    cfg = tiny(num_seeds=1)
+    trainer = Trainer(cfg)
+    hp = jax.tree_util.tree_map(lambda x: x[0], batch_hparams(cfg))
+    s0 = jax.tree_util.tree_map(lambda x: x[0], trainer.init(run_keys(cfg), batch_hparams(cfg)))
+    step = jax.jit(trainer.update_step)
+    d = 0.9
+    hp_d = hp.replace(adv_std_decay=jnp.float32(d))
+    s1, m1 = step(s0, hp, jnp.int32(0))
+    assert float(m1["loss/adv_scale"]) == float(m1["loss/adv_std"]) > 0.0
+    s1d, m1d = step(s0, hp_d, jnp.int32(0))  # the first average is the first rollout's variance
+    np.testing.assert_allclose(float(m1d["loss/adv_scale"]), float(m1d["loss/adv_std"]), rtol=1e-5)
+    _, m2d = step(s1d, hp_d, jnp.int32(1))
+    v1, v2 = float(m1d["loss/adv_std"]) ** 2, float(m2d["loss/adv_std"]) ** 2
+    np.testing.assert_allclose(float(m2d["loss/adv_scale"]), np.sqrt((d * v1 + v2) / (1 + d)), rtol=1e-5)
+    with pytest.raises(ConfigError, match=r"must be in \[0, 1\)"):
+        validate(tiny(adv_std_decay=1.0))
+    with pytest.raises(ConfigError, match="advantage='gae'"):
+        validate(tiny(adv_std_decay=0.9, advantage="vtrace"))
+
+
 # ---------------------------------------------------------------- (e) recurrent carry
 def test_recurrent_carry_resets_at_episode_start():
     cfg = tiny(algo="ppo-lstm")

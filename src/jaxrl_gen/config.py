@@ -99,6 +99,10 @@ class Config:
     max_grad_norm: float = _f(0.5, "global gradient-norm clip", traced=True)
     target_kl: float = _f(0.0, "skip the rest of an update's policy minibatches once one's approx KL to the rollout "
                                 "policy exceeds this (0 = off)", traced=True)
+    adv_std_decay: float = _f(0.0, "with norm_adv, 0 = divide the advantages by the rollout's std; d in (0, 1) = by the "
+                                   "std of a bias-corrected moving average of the rollouts' advantage variance, decay d "
+                                   "per update, so one rollout's spread does not set its own step size (GAE only)",
+                              traced=True)
     ext_coef: float = _f(1.0, "extrinsic reward coefficient (0 = exploration only)", traced=True)
     int_coef: float = _f(0.0, "intrinsic reward coefficient", traced=True)
     coefs: dict = _f({}, "algorithm-specific traced coefficients, e.g. {aug_coef = 0.1}")
@@ -152,6 +156,7 @@ class HParams:
     ent_coef: jnp.ndarray
     max_grad_norm: jnp.ndarray
     target_kl: jnp.ndarray
+    adv_std_decay: jnp.ndarray
     ext_coef: jnp.ndarray
     int_coef: jnp.ndarray
     coefs: dict

@@ -101,6 +101,7 @@ class TrainState:
     ret_acc: jax.Array
     mix_stats: RunningStats
     mix_acc: jax.Array
+    adv_var: jax.Array  # moving average of the rollouts' advantage variance, not bias-corrected (adv_std_decay)
     key: jax.Array
     update: jax.Array
 
@@ -222,7 +223,8 @@ class Trainer:
             env_state=env_state, obs=obs, carry=self.net.initial_carry(self.cfg.num_envs),
             reset=jnp.ones(self.cfg.num_envs, bool), episodic=episodic, obs_stats=obs_stats,
             ret_stats=RunningStats.create(()), ret_acc=jnp.zeros(self.cfg.num_envs),
-            mix_stats=RunningStats.create(()), mix_acc=jnp.zeros(self.cfg.num_envs), key=k_run,
+            mix_stats=RunningStats.create(()), mix_acc=jnp.zeros(self.cfg.num_envs),
+            adv_var=jnp.zeros(()), key=k_run,
             update=jnp.zeros((), jnp.int32),
         )
 
@@ -420,13 +422,22 @@ class Trainer:
                             logp - traj["logp"], hp.gamma, hp.gae_lambda)
         return pg_adv, vs
 
-    def _norm_adv(self, adv: jax.Array) -> jax.Array:
-        """Advantages normalised over the batch they are computed on, where ``norm_adv`` is set:
-        centred and scaled, or (``adv_center`` false) scaled only, so their signs survive."""
+    def _norm_adv(self, adv: jax.Array, std: jax.Array | None = None) -> jax.Array:
+        """Advantages normalised, where ``norm_adv`` is set: centred on their mean (unless ``adv_center`` is
+        false, so their signs survive) and divided by ``std``, by default their own."""
         if not self.cfg.norm_adv:
             return adv
         centred = adv - adv.mean() if self.cfg.adv_center else adv
-        return centred / (adv.std() + 1e-5)
+        return centred / ((adv.std() if std is None else std) + 1e-5)
+
+    @staticmethod
+    def _adv_scale(state: TrainState, adv: jax.Array, hp: HParams) -> tuple[jax.Array, jax.Array]:
+        """The std that ``norm_adv`` divides this rollout's advantages by, and the new moving variance: the
+        rollout's own std when ``adv_std_decay`` is 0, else the bias-corrected moving average's."""
+        d = hp.adv_std_decay
+        var = d * state.adv_var + (1.0 - d) * jnp.var(adv)
+        avg = jnp.sqrt(var / (1.0 - d ** (state.update + 1).astype(jnp.float32)))
+        return jnp.where(d > 0, avg, jnp.std(adv)), var
 
     @property
     def fused_vtrace(self) -> bool:
@@ -462,6 +473,7 @@ class Trainer:
 
         # GAE targets depend only on the rollout: once per phase; V-trace uses the current policy
         fixed = self._targets(state.params, traj, hp) if self.cfg.advantage == "gae" else None
+        std, adv_var = (None, state.adv_var) if fixed is None else self._adv_scale(state, fixed[0], hp)
 
         # target_kl: a minibatch whose pre-step KL to the rollout policy exceeds it is not applied, nor any after it
         # in this phase (policy phases only: the value phase does not move the policy)
@@ -480,7 +492,7 @@ class Trainer:
                 mbs = jax.tree_util.tree_map(lambda x: x[None], batch)
             else:
                 adv, ret = fixed if fixed is not None else self._targets(params, traj, hp)
-                batch.update(adv=sg(self._norm_adv(adv)), ret=sg(ret))
+                batch.update(adv=sg(self._norm_adv(adv, std)), ret=sg(ret))
                 mbs = self._minibatches(k_perm, batch)
                 adv_std = jnp.std(adv)
 
@@ -517,12 +529,15 @@ class Trainer:
             metrics = _reduce_steps(metrics)
             if adv_std is not None and kl_gate:
                 metrics["loss/adv_std"] = adv_std
+                if std is not None:
+                    metrics["loss/adv_scale"] = std
             return carry, metrics
 
         (params, opt_state, terms, _), metrics = jax.lax.scan(
             epoch, (state.params, state.opt_state, state.terms, jnp.zeros((), bool)), jax.random.split(key, phase.epochs)
         )
-        return state.replace(params=params, opt_state=opt_state, terms=terms), _reduce_steps(metrics)
+        adv_var = adv_var if kl_gate else state.adv_var  # one average step per update, in its policy phase
+        return state.replace(params=params, opt_state=opt_state, terms=terms, adv_var=adv_var), _reduce_steps(metrics)
 
     @staticmethod
     def _return_normalize(state: TrainState, reward: jax.Array, done: jax.Array | None, gamma: jax.Array):

@@ -90,6 +90,12 @@ def validate(cfg: Config) -> None:
     if cfg.bonus_norm == "total" and cfg.reward_norm:
         raise ConfigError("bonus_norm='total' normalises the summed reward, extrinsic part included; "
                           "set reward_norm=false with it (or use bonus_norm='intrinsic')")
+    if not 0.0 <= cfg.adv_std_decay < 1.0:
+        raise ConfigError(f"option 'adv_std_decay' must be in [0, 1) (0 = the rollout's std), got {cfg.adv_std_decay}")
+    if cfg.adv_std_decay > 0 and (not cfg.norm_adv or cfg.advantage != "gae"):
+        raise ConfigError("adv_std_decay > 0 averages the std that norm_adv divides GAE advantages by; set "
+                          f"norm_adv=true and advantage='gae' with it (got norm_adv={cfg.norm_adv}, "
+                          f"advantage={cfg.advantage!r})")
     if not cfg.adv_center and not cfg.norm_adv:
         raise ConfigError("adv_center=false chooses how norm_adv normalises; set norm_adv=true with it")
     if cfg.eval_steps < 0:
