@@ -89,6 +89,8 @@ def test_random_search_draws_within_bounds():
     (["lr=loguniform(1e-4,1e-2)"], "need --sweep-samples"),
     (["num_minibatches=3,4"], "not divisible by num_minibatches=3"),
     (["lr"], "must look like KEY=V1,V2"),
+    (["target_kl=0,-0.1"], "'target_kl' must be >= 0"),
+    (["adv_std_decay=0,1.5"], "'adv_std_decay' must be in [0, 1)"),
 ])
 def test_bad_sweep_specs_exit_2_before_compiling(spec, needle, capsys, monkeypatch):
     monkeypatch.setattr(Trainer, "__init__", lambda *a, **k: pytest.fail("must fail before building"))

@@ -207,7 +207,8 @@ class Group:
 
 
 def group(base: Config, settings: list[dict[str, Any]]) -> list[Group]:
-    """Split settings by their static keys; validate each group's config before compiling."""
+    """Split settings by their static keys; validate each setting's config (traced values included) before
+    compiling."""
     from jaxrl_gen.algos.registry import config_for, validate
 
     groups: dict[str, Group] = {}
@@ -220,8 +221,9 @@ def group(base: Config, settings: list[dict[str, Any]]) -> list[Group]:
                 user = {k: v for k, v in base.to_dict().items() if v != getattr(Config(), k)}
                 cfg = config_for(static["algo"], {**user, "algo": static["algo"]})
             cfg = cfg.replace(**static)
-            validate(cfg)
             groups[tag] = Group(cfg, [], static)
+        traced = {k: v for k, v in s.items() if k in TRACED}
+        validate(groups[tag].cfg.replace(**traced))
         groups[tag].settings.append(i)
     return list(groups.values())
 
