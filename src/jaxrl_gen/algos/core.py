@@ -471,9 +471,13 @@ class Trainer:
         term_opts = {t.name: t.optimizer(hp) for t in self.algo.loss_terms}
         grad_fn = jax.grad(self._loss, argnums=(0, 2), has_aux=True)
 
-        # GAE targets depend only on the rollout: once per phase; V-trace uses the current policy
-        fixed = self._targets(state.params, traj, hp) if self.cfg.advantage == "gae" else None
-        std, adv_var = (None, state.adv_var) if fixed is None else self._adv_scale(state, fixed[0], hp)
+        # GAE targets depend only on the rollout: computed and normalised once per phase, as (normalised advantages,
+        # returns, the advantages' std before normalisation); V-trace uses the current policy, so once per epoch
+        fixed, std, adv_var = None, None, state.adv_var
+        if self.cfg.advantage == "gae":
+            adv, ret = self._targets(state.params, traj, hp)
+            std, adv_var = self._adv_scale(state, adv, hp)
+            fixed = (sg(self._norm_adv(adv, std)), sg(ret), jnp.std(adv))
 
         # target_kl: a minibatch whose pre-step KL to the rollout policy exceeds it is not applied, nor any after it
         # in this phase (policy phases only: the value phase does not move the policy)
@@ -491,10 +495,13 @@ class Trainer:
                 batch.update({k2: traj[k2] for k2 in ("reward", "terminated", "next_value")})
                 mbs = jax.tree_util.tree_map(lambda x: x[None], batch)
             else:
-                adv, ret = fixed if fixed is not None else self._targets(params, traj, hp)
-                batch.update(adv=sg(self._norm_adv(adv, std)), ret=sg(ret))
+                if fixed is not None:
+                    adv, ret, adv_std = fixed
+                else:
+                    adv, ret = self._targets(params, traj, hp)
+                    adv, ret, adv_std = sg(self._norm_adv(adv)), sg(ret), jnp.std(adv)
+                batch.update(adv=adv, ret=ret)
                 mbs = self._minibatches(k_perm, batch)
-                adv_std = jnp.std(adv)
 
             def mb_step(carry, x):
                 params, opt_state, terms, stop = carry
