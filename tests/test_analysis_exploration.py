@@ -38,6 +38,8 @@ def test_analysis_of_a_tiny_ride_run(tmp_path):
     _check_per_action_means_match_numpy(res, out)
     _check_steps_after_the_episode_end_are_masked(res, out)
     _check_curves_entry_point(run_dir, tmp_path / "curves")
+    _check_rooms_reached(res)
+    _check_a_checkpoint_without_a_newer_field_loads(run_dir, tmp_path / "old")
 
 
 def _check_files_and_summary(res, out):
@@ -99,6 +101,69 @@ def _check_curves_entry_point(ride_run, tmp_path):
     want = [r["ride/distinct_states"] for r in rows if r.get("ride/distinct_states") is not None]
     assert want and run["distinct_states"]["0"]["mean"] == pytest.approx(want)
     assert run["metric"]["0"]["x"] == [r["env_steps"] for r in rows if r.get("train/success") is not None]
+
+
+def _check_rooms_reached(res):
+    """N2-S4 has two rooms and one door: an episode counts 2 exactly when it occupied the door cell
+    (the only way into room 2), and every episode that reached the goal counts 2."""
+    import jax
+    import jax.numpy as jnp
+
+    from jaxrl_gen.envs import registry
+    from jaxrl_gen.envs.minigrid import engine as E
+
+    env, params = registry.make("MultiRoom-N2-S4")
+    grid = np.asarray(jax.device_get(env.reset_to_level(jnp.int32(LEVEL), params)[1].grid))
+    (door,) = np.argwhere((grid & 15) == E.DOOR)
+    a, s = res["arrays"], res["summary"]
+    assert s["rooms_in_level"] == 2
+    for e in range(a["live"].shape[1]):
+        cells = np.concatenate([a["pos"][:1, e], a["next_pos"][:, e][a["live"][:, e]]])
+        on_door = bool(np.all(cells == door, axis=1).any())
+        assert a["rooms_reached"][e] == (2 if on_door else 1), e
+    assert np.all(a["rooms_reached"][a["success"]] == 2) and (a["rooms_reached"] == 1).any()
+    assert s["mean_rooms_reached"] == pytest.approx(a["rooms_reached"].mean())
+    assert sum(s["rooms_reached_episodes"].values()) == EPISODES
+
+
+def _check_a_checkpoint_without_a_newer_field_loads(run_dir, old):
+    """A checkpoint written before TrainState gained a field (here adv_var) still loads for analysis,
+    the field as init writes it and everything else as saved."""
+    import shutil
+
+    import jax
+    from flax import serialization
+
+    shutil.copytree(run_dir, old)
+    path = old / "checkpoint" / "state.msgpack"
+    saved = serialization.msgpack_restore(path.read_bytes())
+    del saved["adv_var"]
+    path.write_bytes(serialization.msgpack_serialize(saved))
+    _, state, _ = A.load_run(old, 0)
+    _, fresh, _ = A.load_run(run_dir, 0)
+    assert float(state.adv_var) == 0.0
+    for x, y in zip(jax.tree_util.tree_leaves(state.params), jax.tree_util.tree_leaves(fresh.params), strict=True):
+        assert np.array_equal(np.asarray(x), np.asarray(y))
+
+
+def test_door_depth_counts_the_doors_crossed():
+    """A 7x5 grid split by a wall at x = 3 with a door at (3, 2): the start side is 0, the door and
+    the far side 1, walls -1; a sealed cell stays -1."""
+    from jaxrl_gen.envs.minigrid import engine as E
+
+    g = np.full((7, 5), E.EMPTY, np.int32)
+    g[0, :] = g[-1, :] = g[:, 0] = g[:, -1] = E.WALL_CODE
+    g[3, :] = E.WALL_CODE
+    g[3, 2] = E.door(0, E.CLOSED)
+    d = A.door_depth(g, (1, 2))
+    assert d[1, 1] == d[2, 3] == 0 and d[3, 2] == 1 and d[4, 1] == d[5, 3] == 1
+    assert d[0, 0] == d[3, 1] == -1
+    g[5, 1:4] = E.WALL_CODE
+    g[4, 1:4] = E.WALL_CODE
+    assert A.door_depth(g, (1, 2))[5, 2] == -1
+    rec = {"live": np.array([[True, True], [True, False]]), "pos": np.array([[[1, 2], [2, 2]], [[2, 2], [3, 2]]]),
+           "next_pos": np.array([[[2, 2], [3, 2]], [[3, 2], [4, 2]]])}
+    assert A.rooms_reached(d, rec).tolist() == [2, 2]
 
 
 def test_bad_run_dir_exits_2(tmp_path):

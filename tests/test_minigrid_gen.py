@@ -13,7 +13,7 @@ from jaxrl_gen.envs.minigrid.analysis import level_stats, solvable
 from jaxrl_gen.envs.wrappers import AutoReset, LevelSet, VecEnv
 
 TASKS = {
-    "MultiRoom-N7-S4": 140, "MultiRoomNoisyTV-N7-S4": 140, "KeyCorridorS3R3": 270, "KeyCorridorS6R3": 1080,
+    "MultiRoom-N7-S4": 140, "MultiRoomNoisyTV-N7-S4": 140, "MultiRoom-N10-S6": 200, "KeyCorridorS3R3": 270, "KeyCorridorS6R3": 1080,
     "ObstructedMaze-1Dlhb": 288, "ObstructedMaze-2Dlh": 576, "ObstructedMaze-Full": 3600,
 }
 
@@ -26,11 +26,11 @@ def _levels(name: str, n: int, start: int = 0):
 
 def test_every_minigrid_preset_is_registered_with_its_ids():
     names = [n for n in registry.names() if n.startswith("MiniGrid-")]
-    assert len(names) == 8 + 1 + 6 + 9
+    assert len(names) == 9 + 1 + 6 + 9
     for n in names:
         p = registry.get_preset(n)
         assert registry.get_preset(p.aliases[0]) is p
-    sizes = {"N2-S4": 2, "N4-S5": 6, "N6": 6, "N7-S4": 7, "N7-S8": 7, "N10-S4": 10, "N10-S10": 10, "N12-S10": 12}
+    sizes = {"N2-S4": 2, "N4-S5": 6, "N6": 6, "N7-S4": 7, "N7-S8": 7, "N10-S4": 10, "N10-S6": 10, "N10-S10": 10, "N12-S10": 12}
     for short, rooms in sizes.items():
         env, params = registry.make(f"MultiRoom-{short}")
         assert params.max_steps == 20 * rooms and env.width == env.height == 25

@@ -35,7 +35,10 @@ trained lifetime table, and masked steps are taken back out of it), then ``rewar
 * ``summary.json``: episodes, success rate, mean length and return, the mean number of distinct
   full states (``env.full_obs``: grid, position, direction) visited per episode
   (``mean_distinct_states``, first state included; ``mean_distinct_states_bonus``: the bonus's
-  own ``<bonus>/distinct_states`` definition, which does not count the first state).
+  own ``<bonus>/distinct_states`` definition, which does not count the first state), and the rooms
+  reached: per episode 1 + the most doors that a shortest path from the start crosses to a cell the
+  episode occupied (:func:`door_depth`; in MultiRoom's chain, the index of the furthest room entered;
+  Fig. 5.9's reading), as ``mean_rooms_reached``, per-count episode numbers and ``rooms_in_level``.
 
 Learning curves of several runs::
 
@@ -116,6 +119,10 @@ def load_run(run_dir: str | Path, run: int = 0):
     # the state's structure and shapes without running (or compiling) init
     template = jax.eval_shape(trainer.init, run_keys(cfg, n), batch_hparams(cfg, n))
     state, meta = rd.load_checkpoint(template)
+    # a field added after the checkpoint was written keeps the template's abstract leaf: zeros, as
+    # init writes for such running statistics (adv_var), so that older runs can still be analysed
+    state = jax.tree_util.tree_map(
+        lambda x: np.zeros(x.shape, x.dtype) if isinstance(x, jax.ShapeDtypeStruct) else x, state)
     state = jax.tree_util.tree_map(lambda x: jnp.asarray(np.asarray(x)[run]), state)
     info = {"run_info": runs[run], "checkpoint": meta, **{k: v for k, v in extra.items() if k != "runs"}}
     return trainer, state, info
@@ -440,6 +447,41 @@ def visits_heatmap(trainer: Any, level: int, rec: dict[str, np.ndarray], path: P
     return counts
 
 
+def door_depth(grid: np.ndarray, start: Sequence[int]) -> np.ndarray:
+    """``[W, H]`` the fewest doors crossed on a path from ``start`` to each cell (-1: a wall, or not
+    reachable through non-wall cells). In a chain of rooms such as MultiRoom's this is the room's
+    index along the chain: 0 for the start room, k for room k and for the door that leads into it."""
+    from collections import deque
+
+    from jaxrl_gen.envs.minigrid import engine as E
+
+    t = grid & 15
+    W, H = t.shape
+    depth = np.full((W, H), -1, np.int64)
+    x0, y0 = int(start[0]), int(start[1])
+    depth[x0, y0] = 0
+    todo = deque([(x0, y0)])
+    while todo:  # 0-1 breadth-first search: stepping onto a door costs 1, any other open cell 0
+        x, y = todo.popleft()
+        for nx, ny in ((x + 1, y), (x - 1, y), (x, y + 1), (x, y - 1)):
+            if not (0 <= nx < W and 0 <= ny < H) or t[nx, ny] == E.WALL:
+                continue
+            d = depth[x, y] + int(t[nx, ny] == E.DOOR)
+            if depth[nx, ny] < 0 or d < depth[nx, ny]:
+                depth[nx, ny] = d
+                (todo.append if d > depth[x, y] else todo.appendleft)((nx, ny))
+    return depth
+
+
+def rooms_reached(depth: np.ndarray, rec: dict[str, np.ndarray]) -> np.ndarray:
+    """``[E]`` per episode: 1 + the largest door depth among the cells it occupied (first included),
+    i.e. the furthest room reached in a chain of rooms (thesis Fig. 5.9's reading)."""
+    live = rec["live"]
+    d = np.where(live, depth[rec["next_pos"][..., 0], rec["next_pos"][..., 1]], 0)
+    first = depth[rec["pos"][0][:, 0], rec["pos"][0][:, 1]]
+    return np.maximum(d.max(0), first) + 1
+
+
 # ----------------------------------------------------------------------------- analysis
 def analyse(run_dir: str | Path, run: int = 0, level: int = 0, episodes: int = 100, out: str | Path | None = None,
             seed: int = 0, attribute: str = "from") -> dict[str, Any]:
@@ -447,7 +489,7 @@ def analyse(run_dir: str | Path, run: int = 0, level: int = 0, episodes: int = 1
     ``[T, E]`` ``action``, ``live``, ``done``, ``pos``/``next_pos`` ``[T, E, 2]``, ``dir``,
     ``changed``, ``front_type``, ``front_state``, ``carry_type``, ``reward``, ``success``,
     ``int_reward`` (NaN where not live; absent without a bonus); per episode ``[E]`` ``length``,
-    ``success``, ``return``, ``distinct_states``), ``table``, ``summary`` and ``files``."""
+    ``success``, ``return``, ``distinct_states``, ``rooms_reached``), ``table``, ``summary`` and ``files``."""
     if attribute not in ("from", "to"):
         raise ValueError(f"--attribute {attribute!r}: one of from, to")
     if episodes < 1:
@@ -497,6 +539,13 @@ def analyse(run_dir: str | Path, run: int = 0, level: int = 0, episodes: int = 1
         "mean_distinct_states": float(arrays["distinct_states"].mean()),
         "cells_visited": int((visits > 0).sum()),
     }
+    s0, _ = _level(trainer, level, 1)
+    depth = door_depth(s0.grid, s0.pos)
+    arrays["rooms_reached"] = rooms_reached(depth, arrays)
+    counts = np.bincount(arrays["rooms_reached"])
+    summary["rooms_in_level"] = int(depth.max()) + 1
+    summary["mean_rooms_reached"] = float(arrays["rooms_reached"].mean())
+    summary["rooms_reached_episodes"] = {str(k): int(c) for k, c in enumerate(counts) if c}
     if bonus is not None and f"distinct_states_{bonus}" in arrays:
         summary["mean_distinct_states_bonus"] = float(arrays[f"distinct_states_{bonus}"].mean())
     if r is not None:
@@ -893,7 +942,8 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 2
     s = res["summary"]
     print(f"{s['episodes']} episodes on level {s['level']}: success {s['success_rate']:.2f}, mean length "
-          f"{s['mean_length']:.1f}, distinct states {s['mean_distinct_states']:.1f}")
+          f"{s['mean_length']:.1f}, distinct states {s['mean_distinct_states']:.1f}, rooms reached "
+          f"{s['mean_rooms_reached']:.2f} of {s['rooms_in_level']}")
     print("wrote " + ", ".join(res["files"].values()))
     return 0
 
