@@ -197,12 +197,15 @@ class RunDir:
 
     def load_checkpoint(self, template: Any) -> tuple[Any, dict[str, Any]]:
         """The saved state in ``template``'s structure. Top-level fields that a newer version added
-        (absent from an older checkpoint) keep the template's (freshly initialised) values."""
+        (absent from an older checkpoint) keep the template's (freshly initialised) values; an abstract
+        template's (``jax.eval_shape``) give zeros, as init writes for such running statistics."""
         meta = self._checkpoint_meta()
         saved = serialization.msgpack_restore((self.path / "checkpoint" / "state.msgpack").read_bytes())
         fresh = serialization.to_state_dict(template)
         if isinstance(saved, dict) and isinstance(fresh, dict):
-            saved = {**{k: v for k, v in fresh.items() if k not in saved}, **saved}
+            concrete = lambda x: np.zeros(x.shape, x.dtype) if isinstance(x, jax.ShapeDtypeStruct) else x
+            added = {k: jax.tree_util.tree_map(concrete, v) for k, v in fresh.items() if k not in saved}
+            saved = {**added, **saved}
         return serialization.from_state_dict(template, saved), meta
 
 

@@ -119,10 +119,6 @@ def load_run(run_dir: str | Path, run: int = 0):
     # the state's structure and shapes without running (or compiling) init
     template = jax.eval_shape(trainer.init, run_keys(cfg, n), batch_hparams(cfg, n))
     state, meta = rd.load_checkpoint(template)
-    # a field added after the checkpoint was written keeps the template's abstract leaf: zeros, as
-    # init writes for such running statistics (adv_var), so that older runs can still be analysed
-    state = jax.tree_util.tree_map(
-        lambda x: np.zeros(x.shape, x.dtype) if isinstance(x, jax.ShapeDtypeStruct) else x, state)
     state = jax.tree_util.tree_map(lambda x: jnp.asarray(np.asarray(x)[run]), state)
     info = {"run_info": runs[run], "checkpoint": meta, **{k: v for k, v in extra.items() if k != "runs"}}
     return trainer, state, info
@@ -304,14 +300,19 @@ def _plt():
     return plt
 
 
+def _first_state(trainer: Any, level: int) -> Any:
+    """The level's first state (base env state, numpy leaves)."""
+    _, st = trainer.env.reset_to_level(jnp.int32(level), trainer.env_params)
+    return jax.tree_util.tree_map(np.asarray, X.base_state(st))
+
+
 def _level(trainer: Any, level: int, tile: int):
     """The level's first state (base env state, numpy) and its render ``[H*tile, W*tile, 3]``."""
-    _, st = trainer.env.reset_to_level(jnp.int32(level), trainer.env_params)
-    s = X.base_state(st)
+    s = _first_state(trainer, level)
     img = np.asarray(trainer.env.render(s, tile, highlight=False)).astype(np.float64) / 255.0
     # grey, so that colour in a figure only ever means the data (the goal tile is green)
     grey = img @ np.array([0.299, 0.587, 0.114])
-    return jax.tree_util.tree_map(np.asarray, s), np.repeat(grey[..., None], 3, -1)
+    return s, np.repeat(grey[..., None], 3, -1)
 
 
 def _crop(grid: np.ndarray) -> tuple[slice, slice]:
@@ -539,7 +540,7 @@ def analyse(run_dir: str | Path, run: int = 0, level: int = 0, episodes: int = 1
         "mean_distinct_states": float(arrays["distinct_states"].mean()),
         "cells_visited": int((visits > 0).sum()),
     }
-    s0, _ = _level(trainer, level, 1)
+    s0 = _first_state(trainer, level)
     depth = door_depth(s0.grid, s0.pos)
     arrays["rooms_reached"] = rooms_reached(depth, arrays)
     counts = np.bincount(arrays["rooms_reached"])
