@@ -34,7 +34,7 @@ from jaxrl_gen.envs.minigrid.render import render_full
 
 FAMILIES = {
     "MultiRoom": ["MultiRoom-N2-S4", "MultiRoom-N4-S5", "MultiRoom-N6", "MultiRoom-N7-S4", "MultiRoom-N7-S8",
-                  "MultiRoom-N10-S4", "MultiRoom-N10-S10", "MultiRoom-N12-S10"],
+                  "MultiRoom-N10-S4", "MultiRoom-N10-S6", "MultiRoom-N10-S10", "MultiRoom-N12-S10"],
     "NoisyTV": ["MultiRoomNoisyTV-N7-S4"],
     "KeyCorridor": ["KeyCorridorS3R1", "KeyCorridorS3R2", "KeyCorridorS3R3", "KeyCorridorS4R3", "KeyCorridorS5R3",
                     "KeyCorridorS6R3"],
@@ -99,7 +99,8 @@ def generators(n: int, seed0: int, figdir: Path) -> dict[str, dict]:
 
     out, renders = {}, {}
     tasks = [t for ts in FAMILIES.values() for t in ts]
-    fig, axes = plt.subplots(4, 6, figsize=(20, 12))
+    rows = -(-len(tasks) // 6)
+    fig, axes = plt.subplots(rows, 6, figsize=(20, 3 * rows))
     for ax, task in zip(axes.ravel(), tasks):
         t0 = time.time()
         ours, our_rooms, our_states = _ours(task, n, seed0)
@@ -127,6 +128,8 @@ def generators(n: int, seed0: int, figdir: Path) -> dict[str, dict]:
         ax.hist(pb, bins, alpha=0.5, density=True, label="Farama")
         ax.set_title(f"{task}\nKS p={res['path_length']['ks_p']:.2f}", fontsize=9)
         print(f"[generators] {task}: {res['seconds']} s", flush=True)
+    for ax in axes.ravel()[len(tasks):]:
+        ax.axis("off")
     axes[0, 0].legend(fontsize=8)
     fig.suptitle(f"BFS-optimal path length (agent -> goal/target, doors and objects passable), {n} levels each")
     fig.tight_layout()

@@ -20,7 +20,7 @@ def farama_spec(task: str) -> tuple[Any, dict[str, Any]]:
 
     multi = {
         "N2-S4": (2, 4), "N4-S5": (6, 5), "N6": (6, 10), "N7-S4": (7, 4), "N7-S8": (7, 8),
-        "N10-S4": (10, 4), "N10-S10": (10, 10), "N12-S10": (12, 10),
+        "N10-S4": (10, 4), "N10-S6": (10, 6), "N10-S10": (10, 10), "N12-S10": (12, 10),
     }
     short = task.removeprefix("MiniGrid-").removesuffix("-v0")
     if short.startswith("MultiRoomNoisyTV-"):
