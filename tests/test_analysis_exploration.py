@@ -24,7 +24,7 @@ def _train(out):
     args = ["--env", "MultiRoom-N2-S4", "--torso", "minigrid", "--hidden", "[16]", "--num-envs", "4",
             "--num-steps", "24", "--total-steps", str(4 * 24 * 2), "--log-every", "2", "--num-epochs", "1",
             "--num-minibatches", "1", "--num-eval-envs", "2", "--eval-steps", "4", "--bonus", "ride",
-            "--int-coef", "0.1", "--out", str(out), "--no-progress"]
+            "--int-coef", "0.1", "--num-seeds", "2", "--out", str(out), "--no-progress"]
     assert run_main(args) == 0
     return out
 
@@ -40,6 +40,7 @@ def test_analysis_of_a_tiny_ride_run(tmp_path):
     _check_curves_entry_point(run_dir, tmp_path / "curves")
     _check_rooms_reached(res)
     _check_a_checkpoint_without_a_newer_field_loads(run_dir, tmp_path / "old")
+    _check_all_runs_share_one_player(run_dir, res, tmp_path / "all")
 
 
 def _check_files_and_summary(res, out):
@@ -98,9 +99,14 @@ def _check_curves_entry_point(ride_run, tmp_path):
     (run,) = data["runs"]
     assert run["label"] == "ride (ppo)"
     rows = [json.loads(line) for line in (ride_run / "metrics.jsonl").read_text().splitlines()]
-    want = [r["ride/distinct_states"] for r in rows if r.get("ride/distinct_states") is not None]
+    # mean over the two seeds at each logged frame count
+    by_step = {}
+    for r in rows:
+        if r.get("ride/distinct_states") is not None:
+            by_step.setdefault(r["env_steps"], []).append(r["ride/distinct_states"])
+    want = [np.mean(v) for _, v in sorted(by_step.items())]
     assert want and run["distinct_states"]["0"]["mean"] == pytest.approx(want)
-    assert run["metric"]["0"]["x"] == [r["env_steps"] for r in rows if r.get("train/success") is not None]
+    assert run["metric"]["0"]["x"] == sorted({r["env_steps"] for r in rows if r.get("train/success") is not None})
 
 
 def _check_rooms_reached(res):
@@ -144,6 +150,23 @@ def _check_a_checkpoint_without_a_newer_field_loads(run_dir, old):
     assert float(state.adv_var) == 0.0
     for x, y in zip(jax.tree_util.tree_leaves(state.params), jax.tree_util.tree_leaves(fresh.params), strict=True):
         assert np.array_equal(np.asarray(x), np.asarray(y))
+
+
+def _check_all_runs_share_one_player(run_dir, res, out):
+    """``--run all``: run 0 plays exactly as alone, run 1 is its own seed, the table's mean is theirs,
+    and a run index out of range or not a number is a clear error before anything is played."""
+    many = A.analyse_runs(run_dir, None, level=LEVEL, episodes=EPISODES, out=out, seed=0)
+    one, two = (r["summary"] for r in many["results"])
+    assert one == res["summary"] and two["run"] == 1 and two["seed"] == one["seed"] + 1
+    for k in ("action", "pos", "live"):
+        assert np.array_equal(many["results"][0]["arrays"][k], res["arrays"][k]), k
+    assert not np.array_equal(many["results"][1]["arrays"]["action"], res["arrays"]["action"])
+    table = json.loads((out / "runs.json").read_text())
+    assert [row["run"] for row in table["runs"]] == [0, 1]
+    assert table["mean_std"]["success_rate"]["mean"] == pytest.approx((one["success_rate"] + two["success_rate"]) / 2)
+    assert (out / "run1" / "visits_heatmap.png").exists() and "| mean +- std |" in (out / "runs.md").read_text()
+    assert A.main([str(run_dir), "--run", "0,2"]) == 2
+    assert A.main([str(run_dir), "--run", "first"]) == 2
 
 
 def test_door_depth_counts_the_doors_crossed():

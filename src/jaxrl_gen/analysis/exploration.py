@@ -3,11 +3,12 @@ Tables 5.1 and 5.2), from a run directory.
 
 Per-level analysis::
 
-    python -m jaxrl_gen.analysis.exploration RUN_DIR [--run 0] [--level 0] [--episodes 100]
+    python -m jaxrl_gen.analysis.exploration RUN_DIR [--run 0|all|0,2] [--level 0] [--episodes 100]
                                              [--seed 0] [--attribute from|to] [--out DIR]
 
 loads the run's config and latest checkpoint, rebuilds its :class:`~jaxrl_gen.algos.core.Trainer`
-and takes run ``--run`` (the index along the runs axis: seed ``cfg.seed + run`` for a plain run).
+and takes run ``--run`` (the index along the runs axis: seed ``cfg.seed + run`` for a plain run;
+``all`` or a comma list plays each of those runs with one compiled player, see :func:`analyse_runs`).
 It plays ``--episodes`` episodes of the trained *stochastic* policy on the one level ``--level``
 (a level seed, i.e. one "random environment" of the task), all episodes vmapped in one jitted
 ``lax.scan`` of the env's ``max_steps`` steps, steps after an episode's end masked out. The
@@ -99,9 +100,10 @@ def _read_json(path: Path) -> dict[str, Any]:
     return json.loads(path.read_text())
 
 
-def load_run(run_dir: str | Path, run: int = 0):
-    """``(trainer, state, info)``: the run's Trainer, the latest checkpoint's TrainState of run
-    index ``run`` (leading runs axis removed) and ``info`` (config extras and checkpoint meta)."""
+def load_runs(run_dir: str | Path):
+    """``(trainer, state, runs, info)``: the run's Trainer, the latest checkpoint's TrainState with its
+    leading runs axis, the list of runs (``{"run", "seed", ...}``) and ``info`` (config extras and
+    checkpoint meta). One load serves every run of the directory."""
     from jaxrl_gen.algos.core import Trainer, batch_hparams, run_keys
     from jaxrl_gen.rundir import RunDir
 
@@ -113,15 +115,29 @@ def load_run(run_dir: str | Path, run: int = 0):
         raise FileNotFoundError(f"{path}: no checkpoint (checkpoint/meta.json)")
     trainer = Trainer(cfg)
     runs = extra.get("runs") or [{"run": i, "seed": cfg.seed + i} for i in range(cfg.num_seeds)]
-    n = len(runs)
+    # the state's structure and shapes without running (or compiling) init
+    template = jax.eval_shape(trainer.init, run_keys(cfg, len(runs)), batch_hparams(cfg, len(runs)))
+    state, meta = rd.load_checkpoint(template)
+    info = {"checkpoint": meta, **{k: v for k, v in extra.items() if k != "runs"}}
+    return trainer, state, runs, info
+
+
+def _check_run(run: int, n: int) -> None:
     if not 0 <= run < n:
         raise ValueError(f"--run {run}: the run directory holds runs 0..{n - 1}")
-    # the state's structure and shapes without running (or compiling) init
-    template = jax.eval_shape(trainer.init, run_keys(cfg, n), batch_hparams(cfg, n))
-    state, meta = rd.load_checkpoint(template)
-    state = jax.tree_util.tree_map(lambda x: jnp.asarray(np.asarray(x)[run]), state)
-    info = {"run_info": runs[run], "checkpoint": meta, **{k: v for k, v in extra.items() if k != "runs"}}
-    return trainer, state, info
+
+
+def _pick(state: Any, run: int) -> Any:
+    return jax.tree_util.tree_map(lambda x: jnp.asarray(np.asarray(x)[run]), state)
+
+
+def load_run(run_dir: str | Path, run: int = 0):
+    """``(trainer, state, info)``: the run's Trainer, the latest checkpoint's TrainState of run
+    index ``run`` (leading runs axis removed) and ``info`` (config extras, checkpoint meta and
+    ``run_info``)."""
+    trainer, state, runs, info = load_runs(run_dir)
+    _check_run(run, len(runs))
+    return trainer, _pick(state, run), {"run_info": runs[run], **info}
 
 
 # ----------------------------------------------------------------------------- playing
@@ -496,10 +512,16 @@ def analyse(run_dir: str | Path, run: int = 0, level: int = 0, episodes: int = 1
     if episodes < 1:
         raise ValueError(f"--episodes {episodes}: at least 1")
     trainer, state, info = load_run(run_dir, run)
-    cfg = trainer.cfg
     out = Path(out) if out is not None else Path(run_dir) / "analysis"
+    return _analyse_state(trainer, state, info, make_player(trainer, episodes), run_dir, run, level, episodes, out,
+                          seed, attribute)
+
+
+def _analyse_state(trainer: Any, state: Any, info: dict[str, Any], play: Any, run_dir: str | Path, run: int,
+                   level: int, episodes: int, out: Path, seed: int, attribute: str) -> dict[str, Any]:
+    """:func:`analyse` of one loaded run with a player made by :func:`make_player`."""
+    cfg = trainer.cfg
     out.mkdir(parents=True, exist_ok=True)
-    play = make_player(trainer, episodes)
     rec, r_int, per_ep = jax.device_get(play(state, jnp.int32(level), jax.random.PRNGKey(seed)))
     arrays = {k: np.asarray(v) for k, v in {**rec, **per_ep}.items()}
     names = [m.name for m in trainer.algo.intrinsic]
@@ -555,6 +577,61 @@ def analyse(run_dir: str | Path, run: int = 0, level: int = 0, episodes: int = 1
     files["summary.json"] = out / "summary.json"
     files["summary.json"].write_text(json.dumps(summary, indent=2))
     return {"arrays": arrays, "table": table, "summary": summary, "files": {k: str(v) for k, v in files.items()}}
+
+
+#: the per-run summary fields tabulated across runs by :func:`analyse_runs`
+RUN_COLUMNS = ("success_rate", "mean_length", "mean_distinct_states", "cells_visited", "mean_rooms_reached",
+               "mean_int_reward_per_step")
+
+
+def analyse_runs(run_dir: str | Path, runs: Sequence[int] | None = None, level: int = 0, episodes: int = 100,
+                 out: str | Path | None = None, seed: int = 0, attribute: str = "from") -> dict[str, Any]:
+    """:func:`analyse` of several runs (seeds) of one directory (default: all), loaded once and played
+    by one compiled player. Each run's files go to ``OUT/run{r}`` (default ``OUT`` = ``RUN_DIR/analysis``);
+    ``OUT/runs.json`` and ``OUT/runs.md`` tabulate :data:`RUN_COLUMNS` per run with their mean and
+    std over the runs. Returns ``{"results": [analyse's result per run], "table": ..., "files": ...}``."""
+    if attribute not in ("from", "to"):
+        raise ValueError(f"--attribute {attribute!r}: one of from, to")
+    if episodes < 1:
+        raise ValueError(f"--episodes {episodes}: at least 1")
+    trainer, state, all_runs, info = load_runs(run_dir)
+    runs = list(range(len(all_runs))) if runs is None else [int(r) for r in runs]
+    if not runs:
+        raise ValueError("--run: no runs given")
+    for r in runs:
+        _check_run(r, len(all_runs))
+    out = Path(out) if out is not None else Path(run_dir) / "analysis"
+    play = make_player(trainer, episodes)
+    results = [_analyse_state(trainer, _pick(state, r), {"run_info": all_runs[r], **info}, play, run_dir, r, level,
+                              episodes, out / f"run{r}", seed, attribute) for r in runs]
+    rows = [{"run": res["summary"]["run"], "seed": res["summary"]["seed"],
+             **{k: res["summary"].get(k) for k in RUN_COLUMNS}} for res in results]
+    stats = {}
+    for k in RUN_COLUMNS:
+        v = np.asarray([row[k] for row in rows if row[k] is not None], float)
+        stats[k] = {"mean": float(v.mean()), "std": float(v.std())} if v.size else None
+    s0 = results[0]["summary"]
+    table = {"run_dir": str(run_dir), "env": s0["env"], "algo": s0["algo"], "bonus": s0["bonus"], "level": level,
+             "episodes": episodes, "policy_seed": seed, "rooms_in_level": s0["rooms_in_level"], "runs": rows,
+             "mean_std": stats}
+    files = {"runs.json": out / "runs.json", "runs.md": out / "runs.md"}
+    files["runs.json"].write_text(json.dumps(table, indent=2))
+    files["runs.md"].write_text(runs_markdown(table))
+    return {"results": results, "table": table, "files": {k: str(v) for k, v in files.items()}}
+
+
+def runs_markdown(table: dict[str, Any]) -> str:
+    """The table of :func:`analyse_runs` as markdown: one row per run, then mean +- std."""
+    head = (f"# {table['bonus'] or 'no bonus'} ({table['algo']}) on {table['env']}, level {table['level']}: "
+            f"{len(table['runs'])} runs\n\n{table['episodes']} episodes of each run's trained stochastic policy "
+            f"(policy seed {table['policy_seed']}); rooms reached of {table['rooms_in_level']}.\n\n")
+    cols = ("run", "seed") + RUN_COLUMNS
+    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
+    lines += ["| " + " | ".join(_fmt(row[c]) for c in cols) + " |" for row in table["runs"]]
+    ms = table["mean_std"]
+    lines.append("| mean +- std | | " + " | ".join(
+        "" if ms[k] is None else f"{_fmt(ms[k]['mean'])} +- {_fmt(ms[k]['std'])}" for k in RUN_COLUMNS) + " |")
+    return head + "\n".join(lines) + "\n"
 
 
 # ----------------------------------------------------------------------------- curves
@@ -883,7 +960,9 @@ def _analyse_parser() -> argparse.ArgumentParser:
                                 description="Intrinsic reward per action, reward and visitation heatmaps of a trained "
                                             "exploration agent on one level (see also: ... curves RUN_DIR...).")
     p.add_argument("run_dir", metavar="RUN_DIR")
-    p.add_argument("--run", type=int, default=0, help="run index in the directory (seed = config seed + run)")
+    p.add_argument("--run", default="0", help="run index in the directory (seed = config seed + run); 'all' or a "
+                                              "comma list (0,2) analyses several runs with one compile into "
+                                              "OUT/run{r} plus OUT/runs.md, runs.json (mean +- std over runs)")
     p.add_argument("--level", type=int, default=0, help="level seed of the one level played")
     p.add_argument("--episodes", type=int, default=100)
     p.add_argument("--seed", type=int, default=0, help="PRNG seed of the policy's action sampling")
@@ -937,16 +1016,35 @@ def main(argv: Sequence[str] | None = None) -> int:
             print(f"wrote {res['path']} and {res['json']}" + (f" and {res['table']}" if "table" in res else ""))
             return 0
         a = _analyse_parser().parse_args(argv)
-        res = analyse(a.run_dir, a.run, a.level, a.episodes, a.out, a.seed, a.attribute)
+        runs = _parse_runs(a.run)
+        if runs is not None and a.run.strip().isdigit():
+            results = [analyse(a.run_dir, runs[0], a.level, a.episodes, a.out, a.seed, a.attribute)]
+            files = list(results[0]["files"].values())
+        else:
+            many = analyse_runs(a.run_dir, runs, a.level, a.episodes, a.out, a.seed, a.attribute)
+            results = many["results"]
+            files = [str(Path(r["files"]["summary.json"]).parent) + "/" for r in results] + list(many["files"].values())
     except (FileNotFoundError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    s = res["summary"]
-    print(f"{s['episodes']} episodes on level {s['level']}: success {s['success_rate']:.2f}, mean length "
-          f"{s['mean_length']:.1f}, distinct states {s['mean_distinct_states']:.1f}, rooms reached "
-          f"{s['mean_rooms_reached']:.2f} of {s['rooms_in_level']}")
-    print("wrote " + ", ".join(res["files"].values()))
+    for res in results:
+        s = res["summary"]
+        print(f"run {s['run']}: {s['episodes']} episodes on level {s['level']}: success {s['success_rate']:.2f}, "
+              f"mean length {s['mean_length']:.1f}, distinct states {s['mean_distinct_states']:.1f}, rooms reached "
+              f"{s['mean_rooms_reached']:.2f} of {s['rooms_in_level']}")
+    print("wrote " + ", ".join(files))
     return 0
+
+
+def _parse_runs(text: str) -> list[int] | None:
+    """``--run``: ``all`` (None), one index or a comma list of indices."""
+    t = text.strip()
+    if t == "all":
+        return None
+    try:
+        return [int(x) for x in t.split(",")]
+    except ValueError:
+        raise ValueError(f"--run {text!r}: a run index, a comma list of indices (0,2) or 'all'") from None
 
 
 if __name__ == "__main__":
