@@ -500,6 +500,13 @@ def rooms_reached(depth: np.ndarray, rec: dict[str, np.ndarray]) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- analysis
+def _check_play_args(episodes: int, attribute: str) -> None:
+    if attribute not in ("from", "to"):
+        raise ValueError(f"--attribute {attribute!r}: one of from, to")
+    if episodes < 1:
+        raise ValueError(f"--episodes {episodes}: at least 1")
+
+
 def analyse(run_dir: str | Path, run: int = 0, level: int = 0, episodes: int = 100, out: str | Path | None = None,
             seed: int = 0, attribute: str = "from") -> dict[str, Any]:
     """Play, tabulate and plot (see the module docstring). Returns ``arrays`` (numpy: per step
@@ -507,10 +514,7 @@ def analyse(run_dir: str | Path, run: int = 0, level: int = 0, episodes: int = 1
     ``changed``, ``front_type``, ``front_state``, ``carry_type``, ``reward``, ``success``,
     ``int_reward`` (NaN where not live; absent without a bonus); per episode ``[E]`` ``length``,
     ``success``, ``return``, ``distinct_states``, ``rooms_reached``), ``table``, ``summary`` and ``files``."""
-    if attribute not in ("from", "to"):
-        raise ValueError(f"--attribute {attribute!r}: one of from, to")
-    if episodes < 1:
-        raise ValueError(f"--episodes {episodes}: at least 1")
+    _check_play_args(episodes, attribute)
     trainer, state, info = load_run(run_dir, run)
     out = Path(out) if out is not None else Path(run_dir) / "analysis"
     return _analyse_state(trainer, state, info, make_player(trainer, episodes), run_dir, run, level, episodes, out,
@@ -590,10 +594,7 @@ def analyse_runs(run_dir: str | Path, runs: Sequence[int] | None = None, level: 
     by one compiled player. Each run's files go to ``OUT/run{r}`` (default ``OUT`` = ``RUN_DIR/analysis``);
     ``OUT/runs.json`` and ``OUT/runs.md`` tabulate :data:`RUN_COLUMNS` per run with their mean and
     std over the runs. Returns ``{"results": [analyse's result per run], "table": ..., "files": ...}``."""
-    if attribute not in ("from", "to"):
-        raise ValueError(f"--attribute {attribute!r}: one of from, to")
-    if episodes < 1:
-        raise ValueError(f"--episodes {episodes}: at least 1")
+    _check_play_args(episodes, attribute)
     trainer, state, all_runs, info = load_runs(run_dir)
     runs = list(range(len(all_runs))) if runs is None else [int(r) for r in runs]
     if not runs:
