@@ -323,3 +323,16 @@ def test_rolling_mean_over_the_last_episodes_weights_logs_by_their_episode_count
     assert t["frames"] == {0: 100}  # per-log values count the lucky episode as solved
     (t5,) = A.frames_to(rows, "m", 0.9, episodes=5).values()
     assert t5["frames"] == {0: None} and t5["final"] == {0: 0.5}
+
+
+def test_runs_table_has_a_setting_column_only_for_a_sweep():
+    """``runs.md`` names each run's sweep setting where there are several, and its mean row stays aligned."""
+    base = {"bonus": "ride", "algo": "ppo", "env": "MultiRoom-N2-S4", "level": 0, "episodes": 2, "policy_seed": 0,
+            "rooms_in_level": 2, "mean_std": {k: {"mean": 0.5, "std": 0.5} for k in A.RUN_COLUMNS}}
+    for extra, head in (({}, ("run", "seed")), ({"setting": 1}, ("run", "seed", "setting"))):
+        rows = [{"run": r, "seed": r, **extra, **{k: float(r) for k in A.RUN_COLUMNS}} for r in (0, 1)]
+        lines = A.runs_markdown({**base, "runs": rows}).splitlines()
+        table = [line for line in lines if line.startswith("|")]
+        assert table[0] == "| " + " | ".join(head + A.RUN_COLUMNS) + " |"
+        assert {line.count("|") for line in table} == {len(head) + len(A.RUN_COLUMNS) + 1}
+        assert table[-1].startswith("| mean +- std |") and table[-1].endswith("| 0.5 +- 0.5 |")

@@ -592,8 +592,9 @@ def analyse_runs(run_dir: str | Path, runs: Sequence[int] | None = None, level: 
                  out: str | Path | None = None, seed: int = 0, attribute: str = "from") -> dict[str, Any]:
     """:func:`analyse` of several runs (seeds) of one directory (default: all), loaded once and played
     by one compiled player. Each run's files go to ``OUT/run{r}`` (default ``OUT`` = ``RUN_DIR/analysis``);
-    ``OUT/runs.json`` and ``OUT/runs.md`` tabulate :data:`RUN_COLUMNS` per run with their mean and
-    std over the runs. Returns ``{"results": [analyse's result per run], "table": ..., "files": ...}``."""
+    ``OUT/runs.json`` and ``OUT/runs.md`` tabulate :data:`RUN_COLUMNS` per run (with its sweep setting
+    where the directory holds several) and their mean and std over the runs; the play uses the
+    directory's config for every run, as :func:`analyse` does. Returns ``{"results": [analyse's result per run], "table": ..., "files": ...}``."""
     _check_play_args(episodes, attribute)
     trainer, state, all_runs, info = load_runs(run_dir)
     runs = list(range(len(all_runs))) if runs is None else [int(r) for r in runs]
@@ -605,8 +606,11 @@ def analyse_runs(run_dir: str | Path, runs: Sequence[int] | None = None, level: 
     play = make_player(trainer, episodes)
     results = [_analyse_state(trainer, _pick(state, r), {"run_info": all_runs[r], **info}, play, run_dir, r, level,
                               episodes, out / f"run{r}", seed, attribute) for r in runs]
+    # a sweep's runs differ in their setting (hyperparameters) as well as their seed
+    sweep = len({run.get("setting", 0) for run in all_runs}) > 1
     rows = [{"run": res["summary"]["run"], "seed": res["summary"]["seed"],
-             **{k: res["summary"].get(k) for k in RUN_COLUMNS}} for res in results]
+             **({"setting": all_runs[r].get("setting", 0)} if sweep else {}),
+             **{k: res["summary"].get(k) for k in RUN_COLUMNS}} for r, res in zip(runs, results, strict=True)]
     stats = {}
     for k in RUN_COLUMNS:
         v = np.asarray([row[k] for row in rows if row[k] is not None], float)
@@ -626,11 +630,11 @@ def runs_markdown(table: dict[str, Any]) -> str:
     head = (f"# {table['bonus'] or 'no bonus'} ({table['algo']}) on {table['env']}, level {table['level']}: "
             f"{len(table['runs'])} runs\n\n{table['episodes']} episodes of each run's trained stochastic policy "
             f"(policy seed {table['policy_seed']}); rooms reached of {table['rooms_in_level']}.\n\n")
-    cols = ("run", "seed") + RUN_COLUMNS
+    cols = ("run", "seed") + (("setting",) if "setting" in table["runs"][0] else ()) + RUN_COLUMNS
     lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
     lines += ["| " + " | ".join(_fmt(row[c]) for c in cols) + " |" for row in table["runs"]]
     ms = table["mean_std"]
-    lines.append("| mean +- std | | " + " | ".join(
+    lines.append("| mean +- std |" + " |" * (len(cols) - len(RUN_COLUMNS) - 1) + " " + " | ".join(
         "" if ms[k] is None else f"{_fmt(ms[k]['mean'])} +- {_fmt(ms[k]['std'])}" for k in RUN_COLUMNS) + " |")
     return head + "\n".join(lines) + "\n"
 
