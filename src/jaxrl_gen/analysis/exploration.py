@@ -594,7 +594,8 @@ def analyse_runs(run_dir: str | Path, runs: Sequence[int] | None = None, level: 
     by one compiled player. Each run's files go to ``OUT/run{r}`` (default ``OUT`` = ``RUN_DIR/analysis``);
     ``OUT/runs.json`` and ``OUT/runs.md`` tabulate :data:`RUN_COLUMNS` per run (with its sweep setting
     where the directory holds several) and their mean and std over the runs; the play uses the
-    directory's config for every run, as :func:`analyse` does. Returns ``{"results": [analyse's result per run], "table": ..., "files": ...}``."""
+    directory's config for every run, as :func:`analyse` does. Returns ``{"results": [analyse's result
+    per run], "table": ..., "files": ..., "run_dirs": [OUT/run{r}, ...]}``."""
     _check_play_args(episodes, attribute)
     trainer, state, all_runs, info = load_runs(run_dir)
     runs = list(range(len(all_runs))) if runs is None else [int(r) for r in runs]
@@ -603,9 +604,10 @@ def analyse_runs(run_dir: str | Path, runs: Sequence[int] | None = None, level: 
     for r in runs:
         _check_run(r, len(all_runs))
     out = Path(out) if out is not None else Path(run_dir) / "analysis"
+    run_dirs = [out / f"run{r}" for r in runs]
     play = make_player(trainer, episodes)
     results = [_analyse_state(trainer, _pick(state, r), {"run_info": all_runs[r], **info}, play, run_dir, r, level,
-                              episodes, out / f"run{r}", seed, attribute) for r in runs]
+                              episodes, d, seed, attribute) for r, d in zip(runs, run_dirs, strict=True)]
     # a sweep's runs differ in their setting (hyperparameters) as well as their seed
     sweep = len({run.get("setting", 0) for run in all_runs}) > 1
     rows = [{"run": res["summary"]["run"], "seed": res["summary"]["seed"],
@@ -622,7 +624,8 @@ def analyse_runs(run_dir: str | Path, runs: Sequence[int] | None = None, level: 
     files = {"runs.json": out / "runs.json", "runs.md": out / "runs.md"}
     files["runs.json"].write_text(json.dumps(table, indent=2))
     files["runs.md"].write_text(runs_markdown(table))
-    return {"results": results, "table": table, "files": {k: str(v) for k, v in files.items()}}
+    return {"results": results, "table": table, "files": {k: str(v) for k, v in files.items()},
+            "run_dirs": [str(d) for d in run_dirs]}
 
 
 def runs_markdown(table: dict[str, Any]) -> str:
@@ -631,12 +634,11 @@ def runs_markdown(table: dict[str, Any]) -> str:
             f"{len(table['runs'])} runs\n\n{table['episodes']} episodes of each run's trained stochastic policy "
             f"(policy seed {table['policy_seed']}); rooms reached of {table['rooms_in_level']}.\n\n")
     cols = ("run", "seed") + (("setting",) if "setting" in table["runs"][0] else ()) + RUN_COLUMNS
-    lines = ["| " + " | ".join(cols) + " |", "|" + "---|" * len(cols)]
-    lines += ["| " + " | ".join(_fmt(row[c]) for c in cols) + " |" for row in table["runs"]]
     ms = table["mean_std"]
-    lines.append("| mean +- std |" + " |" * (len(cols) - len(RUN_COLUMNS) - 1) + " " + " | ".join(
-        "" if ms[k] is None else f"{_fmt(ms[k]['mean'])} +- {_fmt(ms[k]['std'])}" for k in RUN_COLUMNS) + " |")
-    return head + "\n".join(lines) + "\n"
+    mean = ["mean +- std"] + [""] * (len(cols) - len(RUN_COLUMNS) - 1) + [
+        "" if ms[k] is None else f"{_fmt(ms[k]['mean'])} +- {_fmt(ms[k]['std'])}" for k in RUN_COLUMNS]
+    cells = [cols, ["---"] * len(cols), *([_fmt(row[c]) for c in cols] for row in table["runs"]), mean]
+    return head + "".join("| " + " | ".join(row) + " |\n" for row in cells)
 
 
 # ----------------------------------------------------------------------------- curves
@@ -1022,13 +1024,13 @@ def main(argv: Sequence[str] | None = None) -> int:
             return 0
         a = _analyse_parser().parse_args(argv)
         runs = _parse_runs(a.run)
-        if runs is not None and a.run.strip().isdigit():
+        if a.run.strip().isdigit():  # one index: the single-run layout, files straight in OUT
             results = [analyse(a.run_dir, runs[0], a.level, a.episodes, a.out, a.seed, a.attribute)]
             files = list(results[0]["files"].values())
         else:
             many = analyse_runs(a.run_dir, runs, a.level, a.episodes, a.out, a.seed, a.attribute)
             results = many["results"]
-            files = [str(Path(r["files"]["summary.json"]).parent) + "/" for r in results] + list(many["files"].values())
+            files = [f"{d}/" for d in many["run_dirs"]] + list(many["files"].values())
     except (FileNotFoundError, ValueError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
