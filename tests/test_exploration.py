@@ -4,6 +4,7 @@ bonus models, every method training without NaN, and the ablations changing only
 
 from __future__ import annotations
 
+import types
 from collections import defaultdict
 
 import jax
@@ -178,6 +179,14 @@ def test_rewards_by_hand(minigrid_batch):
             impact = np.linalg.norm(phi_next - phi, axis=-1)
             if kind == "ride":
                 np.testing.assert_allclose(rewards[kind], impact / np.array([1, 1, 2]), rtol=1e-5)
+                # the update logs the reward's two factors: the mean impact and the mean 1/sqrt(N_ep)
+                feats = {**tr["intrinsic"][kind], "distinct": jnp.ones((3, 1), jnp.int32)}
+                hp = types.SimpleNamespace(coefs={})
+                _, met = m.update(st, {**tr, "intrinsic": {kind: feats},
+                                       "int_reward": {kind: jnp.asarray(rewards[kind])[:, None]}}, hp,
+                                  jax.random.PRNGKey(0))
+                np.testing.assert_allclose(float(met["impact"]), impact.mean(), rtol=1e-5)
+                np.testing.assert_allclose(float(met["episodic_factor"]), np.mean([1, 1, 0.5]), rtol=1e-6)
             elif kind == "no_episodic_counts":
                 np.testing.assert_allclose(rewards[kind], impact, rtol=1e-5)
             else:

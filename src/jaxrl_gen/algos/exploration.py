@@ -30,7 +30,8 @@ episode ends; an episode's first state is not counted (the original counts it in
 episode's dictionary). Training-lifetime counts (``count``) use a direct-mapped table of ``2^count_table_bits``
 buckets: a state that lands in a bucket holding another evicts it and counts from 1, and the
 module reports how often that happens (``count/collision_rate``: steps whose bucket held a
-different state).
+different state). Every module also logs ``<bonus>/episodic_factor``, the mean ``1/sqrt(N_ep(s'))``
+per step, and RIDE ``ride/impact``, the mean ``||phi(s') - phi(s)||``, the two factors of its reward.
 
 Traced coefficients (``--coefs``): ``fwd_coef``, ``inv_coef``, ``rnd_coef``, ``int_lr`` (1e-4),
 ``int_max_grad_norm`` (40). Deliberate difference from the original: at an episode's end ``s'``
@@ -319,8 +320,11 @@ class ExplorationBonus(IntrinsicReward):
     def update(self, state: Any, traj: dict[str, Any], hp: Any, key: jax.Array) -> tuple[Any, dict[str, jax.Array]]:
         feats = traj["intrinsic"][self.name]
         done = traj["done"]
-        metrics = {"distinct_states": nanmean(feats["distinct"].astype(jnp.float32), done)}
+        metrics = {"distinct_states": nanmean(feats["distinct"].astype(jnp.float32), done),
+                   "episodic_factor": jnp.mean(jax.lax.rsqrt(feats["episodic_count"]))}
         r_int = traj.get("int_reward", {}).get(self.name)
+        if r_int is not None and self.kind == "ride":
+            metrics["impact"] = jnp.mean(r_int * jnp.sqrt(feats["episodic_count"]))
         if r_int is not None and traj["action"].ndim == 2:
             for a, name in enumerate(ACTION_NAMES[: self.num_actions]):
                 metrics[f"reward_{name}"] = nanmean(r_int, traj["action"] == a)
