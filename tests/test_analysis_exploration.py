@@ -194,6 +194,15 @@ def test_bad_run_dir_exits_2(tmp_path):
     assert A.main(["curves", str(tmp_path / "missing"), "--out", str(tmp_path)]) == 2
 
 
+def test_bad_play_options_are_refused_before_the_run_is_loaded(tmp_path):
+    """The run directory does not exist: the options' error must come first, naming the valid choices."""
+    with pytest.raises(ValueError, match="--attribute 'at': one of from, to"):
+        A.analyse(tmp_path / "missing", attribute="at")
+    with pytest.raises(ValueError, match="--episodes 0: at least 1"):
+        A.analyse_runs(tmp_path / "missing", episodes=0)
+    assert A.PlayOptions(level=3).episodes == 100
+
+
 def test_finished_episodes_leave_the_count_tables_alone():
     """A masked (finished) env neither changes its episode table nor adds to the shared lifetime
     table: the result equals visiting the live envs' keys only."""

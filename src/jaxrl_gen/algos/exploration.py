@@ -207,6 +207,11 @@ def _flat(x: jax.Array) -> jax.Array:
     return x.reshape((-1,) + x.shape[2:])
 
 
+def _episodic_factor(feats: dict[str, jax.Array]) -> jax.Array:
+    """``1/sqrt(N_ep(s'))``: the episodic-count factor of RIDE's and OnlyEpisodicCounts' rewards."""
+    return jax.lax.rsqrt(feats["episodic_count"])
+
+
 def _coef(hp: Any, name: str) -> jax.Array:
     return hp.coefs.get(name, jnp.float32(DEFAULT_COEFS[name]))
 
@@ -278,9 +283,9 @@ class ExplorationBonus(IntrinsicReward):
         feats = traj["intrinsic"][self.name]
         T, N = traj["action"].shape[:2]
         if self.kind == "only_episodic_counts":
-            return 1.0 / jnp.sqrt(feats["episodic_count"])
+            return _episodic_factor(feats)
         if self.kind == "count":
-            return 1.0 / jnp.sqrt(feats["count"])
+            return jax.lax.rsqrt(feats["count"])
         obs, nxt = _flat(traj["raw_obs"]), _flat(traj["next_obs"])
         p = jax.lax.stop_gradient(state["params"])
         if self.kind == "rnd":
@@ -293,7 +298,7 @@ class ExplorationBonus(IntrinsicReward):
             return jnp.linalg.norm(pred - phi_next, axis=-1).reshape(T, N)
         impact = jnp.linalg.norm(phi_next - phi, axis=-1).reshape(T, N)
         if self.kind == "ride":
-            return impact / jnp.sqrt(feats["episodic_count"])
+            return impact * _episodic_factor(feats)
         return impact
 
     def losses(self, params: Any, state: Any, traj: dict[str, Any], hp: Any) -> tuple[jax.Array, dict[str, jax.Array]]:
@@ -321,10 +326,10 @@ class ExplorationBonus(IntrinsicReward):
         feats = traj["intrinsic"][self.name]
         done = traj["done"]
         metrics = {"distinct_states": nanmean(feats["distinct"].astype(jnp.float32), done),
-                   "episodic_factor": jnp.mean(jax.lax.rsqrt(feats["episodic_count"]))}
+                   "episodic_factor": jnp.mean(_episodic_factor(feats))}
         r_int = traj.get("int_reward", {}).get(self.name)
         if r_int is not None and self.kind == "ride":
-            metrics["impact"] = jnp.mean(r_int * jnp.sqrt(feats["episodic_count"]))
+            metrics["impact"] = jnp.mean(r_int / _episodic_factor(feats))
         if r_int is not None and traj["action"].ndim == 2:
             for a, name in enumerate(ACTION_NAMES[: self.num_actions]):
                 metrics[f"reward_{name}"] = nanmean(r_int, traj["action"] == a)

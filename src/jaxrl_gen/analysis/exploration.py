@@ -71,6 +71,7 @@ recorded arrays (``[T, E]`` per step, ``[E]`` per episode) with the tables.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import math
 import sys
@@ -500,11 +501,22 @@ def rooms_reached(depth: np.ndarray, rec: dict[str, np.ndarray]) -> np.ndarray:
 
 
 # ----------------------------------------------------------------------------- analysis
-def _check_play_args(episodes: int, attribute: str) -> None:
-    if attribute not in ("from", "to"):
-        raise ValueError(f"--attribute {attribute!r}: one of from, to")
-    if episodes < 1:
-        raise ValueError(f"--episodes {episodes}: at least 1")
+@dataclasses.dataclass(frozen=True)
+class PlayOptions:
+    """How a trained policy is played for the analysis: on level seed ``level``, ``episodes`` episodes with
+    policy seed ``seed``; ``attribute`` says whether a step's reward is drawn at the cell it starts from or
+    moves to. Checked when made, before anything is loaded or compiled."""
+
+    level: int = 0
+    episodes: int = 100
+    seed: int = 0
+    attribute: str = "from"
+
+    def __post_init__(self) -> None:
+        if self.attribute not in ("from", "to"):
+            raise ValueError(f"--attribute {self.attribute!r}: one of from, to")
+        if self.episodes < 1:
+            raise ValueError(f"--episodes {self.episodes}: at least 1")
 
 
 def analyse(run_dir: str | Path, run: int = 0, level: int = 0, episodes: int = 100, out: str | Path | None = None,
@@ -514,17 +526,18 @@ def analyse(run_dir: str | Path, run: int = 0, level: int = 0, episodes: int = 1
     ``changed``, ``front_type``, ``front_state``, ``carry_type``, ``reward``, ``success``,
     ``int_reward`` (NaN where not live; absent without a bonus); per episode ``[E]`` ``length``,
     ``success``, ``return``, ``distinct_states``, ``rooms_reached``), ``table``, ``summary`` and ``files``."""
-    _check_play_args(episodes, attribute)
+    opts = PlayOptions(level, episodes, seed, attribute)
     trainer, state, info = load_run(run_dir, run)
     out = Path(out) if out is not None else Path(run_dir) / "analysis"
-    return _analyse_state(trainer, state, info, make_player(trainer, episodes), run_dir, run, level, episodes, out,
-                          seed, attribute)
+    return _analyse_state(trainer, state, info, make_player(trainer, episodes), opts, run_dir=run_dir, run=run,
+                          out=out)
 
 
-def _analyse_state(trainer: Any, state: Any, info: dict[str, Any], play: Any, run_dir: str | Path, run: int,
-                   level: int, episodes: int, out: Path, seed: int, attribute: str) -> dict[str, Any]:
+def _analyse_state(trainer: Any, state: Any, info: dict[str, Any], play: Any, opts: PlayOptions, *,
+                   run_dir: str | Path, run: int, out: Path) -> dict[str, Any]:
     """:func:`analyse` of one loaded run with a player made by :func:`make_player`."""
     cfg = trainer.cfg
+    level, episodes, seed, attribute = opts.level, opts.episodes, opts.seed, opts.attribute
     out.mkdir(parents=True, exist_ok=True)
     rec, r_int, per_ep = jax.device_get(play(state, jnp.int32(level), jax.random.PRNGKey(seed)))
     arrays = {k: np.asarray(v) for k, v in {**rec, **per_ep}.items()}
@@ -596,7 +609,7 @@ def analyse_runs(run_dir: str | Path, runs: Sequence[int] | None = None, level: 
     where the directory holds several) and their mean and std over the runs; the play uses the
     directory's config for every run, as :func:`analyse` does. Returns ``{"results": [analyse's result
     per run], "table": ..., "files": ..., "run_dirs": [OUT/run{r}, ...]}``."""
-    _check_play_args(episodes, attribute)
+    opts = PlayOptions(level, episodes, seed, attribute)
     trainer, state, all_runs, info = load_runs(run_dir)
     runs = list(range(len(all_runs))) if runs is None else [int(r) for r in runs]
     if not runs:
@@ -606,8 +619,8 @@ def analyse_runs(run_dir: str | Path, runs: Sequence[int] | None = None, level: 
     out = Path(out) if out is not None else Path(run_dir) / "analysis"
     run_dirs = [out / f"run{r}" for r in runs]
     play = make_player(trainer, episodes)
-    results = [_analyse_state(trainer, _pick(state, r), {"run_info": all_runs[r], **info}, play, run_dir, r, level,
-                              episodes, d, seed, attribute) for r, d in zip(runs, run_dirs, strict=True)]
+    results = [_analyse_state(trainer, _pick(state, r), {"run_info": all_runs[r], **info}, play, opts,
+                              run_dir=run_dir, run=r, out=d) for r, d in zip(runs, run_dirs, strict=True)]
     # a sweep's runs differ in their setting (hyperparameters) as well as their seed
     sweep = len({run.get("setting", 0) for run in all_runs}) > 1
     rows = [{"run": res["summary"]["run"], "seed": res["summary"]["seed"],
