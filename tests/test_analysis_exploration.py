@@ -301,6 +301,20 @@ def test_summary_metrics_columns_are_sixth_means_and_bonus_names_each_runs_own_p
         A.summary_markdown(dirs, metrics=["bonus/rewrd"])
 
 
+def test_summary_of_a_sweep_directory_has_one_row_per_setting(tmp_path, capsys):
+    """A sweep's settings are not pooled: each gets its own row, counted from its own rows only,
+    and named by its swept values."""
+    rows = [{"env_steps": 100, "run": g, "seed": 0, "setting": g, "params": {"lr": lr}, "train/success": succ,
+             "train/episodes": 4} for g, (lr, succ) in enumerate([(1e-4, 0.0), (2e-3, 0.5)])]
+    (tmp_path / "part-000").mkdir()
+    (tmp_path / "part-000" / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    assert A.run_summary(rows, windows=1, setting=1)["successes"] == 2
+    assert A.main(["summary", str(tmp_path / "part-000")]) == 0
+    _, _, a, b = capsys.readouterr().out.splitlines()
+    assert a.startswith("| part-000 [lr=0.0001] | 0.00M | 0 / 4 |")
+    assert b.startswith("| part-000 [lr=0.002] | 0.00M | 2 / 4 |")
+
+
 def test_read_metrics_falls_back_to_the_gzipped_results_copy_but_a_live_run_dir_does_not(tmp_path):
     """Results folders keep ``metrics.jsonl.gz``: the readers take it where ``metrics.jsonl`` is absent
     (a cut last line still drops only itself); a live run directory reads its own file only."""

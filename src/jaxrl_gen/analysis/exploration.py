@@ -61,7 +61,7 @@ What sparse-reward runs did, as one markdown table::
 
 prints per directory the frames per seed, goal reaches over all training episodes (in ``--windows``
 equal spans of frames, or of the first ``--frames`` per seed, and per seed), distinct states per episode early / midway / late, and each
-seed's last evaluation success (:func:`run_summary`). Directories named ``curves`` or ``summary``
+seed's last evaluation success (:func:`run_summary`), one row per setting of a sweep directory. Directories named ``curves`` or ``summary``
 must be passed as ``./curves``, ``./summary``.
 
 :func:`analyse` and :func:`learning_curves` are the same as functions; ``analyse`` returns the
@@ -759,10 +759,10 @@ def _sixth(env_steps: int, frames: int) -> int | None:
     return SIXTHS.index(k) if k in SIXTHS else None
 
 
-def _span(rows: list[dict[str, Any]], frames: int | None) -> tuple[list[dict[str, Any]], int]:
-    """Setting 0's rows at or before ``frames`` (all rows where None) and the span: ``frames``, or
-    the rows' last ``env_steps``."""
-    rows = [r for r in rows if r.get("setting", 0) == 0]
+def _span(rows: list[dict[str, Any]], frames: int | None, setting: int = 0) -> tuple[list[dict[str, Any]], int]:
+    """The rows of sweep setting ``setting`` at or before ``frames`` (all of them where None) and the
+    span: ``frames``, or the rows' last ``env_steps``."""
+    rows = [r for r in rows if r.get("setting", 0) == setting]
     if frames is not None:
         if frames <= 0:
             raise ValueError(f"frames must be positive, got {frames}")
@@ -772,11 +772,13 @@ def _span(rows: list[dict[str, Any]], frames: int | None) -> tuple[list[dict[str
     return rows, frames or max(r["env_steps"] for r in rows)
 
 
-def sixth_means(rows: list[dict[str, Any]], keys: Sequence[str], frames: int | None = None) -> dict[str, list[float | None]]:
+def sixth_means(rows: list[dict[str, Any]], keys: Sequence[str], frames: int | None = None,
+                setting: int = 0) -> dict[str, list[float | None]]:
     """``{key: [mean in sixth 1, 4, 6]}``: the plain mean over all seeds' logged values of each
     metric (per-update means such as ``ride/reward`` or ``loss/entropy``) in the first, fourth and
-    last sixth of the frames (``frames`` as in :func:`run_summary`); None where nothing was logged."""
-    rows, frames = _span(rows, frames)
+    last sixth of the frames (``frames`` and ``setting`` as in :func:`run_summary`); None where nothing
+    was logged."""
+    rows, frames = _span(rows, frames, setting)
     acc = {k: np.zeros((len(SIXTHS), 2)) for k in keys}
     for r in rows:
         i = _sixth(r["env_steps"], frames)
@@ -787,15 +789,17 @@ def sixth_means(rows: list[dict[str, Any]], keys: Sequence[str], frames: int | N
     return {k: [float(a / b) if b else None for a, b in acc[k]] for k in keys}
 
 
-def run_summary(rows: list[dict[str, Any]], windows: int = 8, frames: int | None = None) -> dict[str, Any]:
-    """What a sparse-reward run did, from its metrics rows (all seeds of setting 0 together): frames
+def run_summary(rows: list[dict[str, Any]], windows: int = 8, frames: int | None = None,
+                setting: int = 0) -> dict[str, Any]:
+    """What a sparse-reward run did, from its metrics rows (all seeds of sweep setting ``setting``
+    together): frames
     per seed, goal reaches (``train/success`` x ``train/episodes`` summed) over all training episodes,
     in ``windows`` equal spans of frames and per seed, the mean distinct states per finished episode
     (the bonus's ``*/distinct_states``, weighted by episodes) in the first, fourth ("middle") and
     last sixth of the frames, and each seed's last evaluation success on training and held-out levels.
     ``frames`` fixes the span (rows past it are dropped) so that runs of different lengths are
     counted in the same windows; by default it is the run's own last ``env_steps``."""
-    rows, frames = _span(rows, frames)
+    rows, frames = _span(rows, frames, setting)
     seen = max(r["env_steps"] for r in rows)
     seeds = sorted({r.get("run", 0) for r in rows})
     span = frames / windows
@@ -836,9 +840,22 @@ def _resolve_metrics(keys: Sequence[str], run_dir: Path) -> list[str]:
     return [f"{bonus}/{k[len('bonus/'):]}" if k.startswith("bonus/") else k for k in keys]
 
 
+def _settings(rows: list[dict[str, Any]]) -> dict[int, dict[str, Any]]:
+    """``{setting: its swept values}`` of a directory's rows, in setting order (``{0: {}}`` for a plain run)."""
+    out: dict[int, dict[str, Any]] = {}
+    for r in rows:
+        out.setdefault(int(r.get("setting", 0)), r.get("params") or {})
+    return dict(sorted(out.items()))
+
+
+def _fmt(v: Any) -> str:
+    return f"{v:g}" if isinstance(v, float) else str(v)
+
+
 def summary_markdown(run_dirs: Sequence[str | Path], labels: Sequence[str] | None = None, windows: int = 8,
                      frames: int | None = None, metrics: Sequence[str] = ()) -> str:
-    """A markdown table of :func:`run_summary` per run directory (``frames``: a common span), with
+    """A markdown table of :func:`run_summary` per run directory (``frames``: a common span; one row
+    per setting, labelled with its swept values, where a directory holds a sweep), with
     one more column per key of ``metrics``: its :func:`sixth_means` (``bonus/...`` names the run's
     own bonus metric; a key that no run logged is an error that lists the logged keys)."""
     if labels is not None and len(labels) != len(run_dirs):
@@ -852,20 +869,24 @@ def summary_markdown(run_dirs: Sequence[str | Path], labels: Sequence[str] | Non
     for i, d in enumerate(run_dirs):
         d = Path(d)
         rows = _metrics(d)
-        s = run_summary(rows, windows, frames)
-        lab = labels[i] if labels else d.name
-        dist = " / ".join("—" if v is None else f"{v:.0f}" for v in s["distinct_states"])
-        ev = ", ".join("/".join("—" if v is None else f"{v:.2f}" for v in e) for e in s["last_eval"])
         keys = _resolve_metrics(metrics, d)
-        means = sixth_means(rows, keys, frames)
-        extra = ""
-        for k, rk in zip(metrics, keys):
-            found[k] |= any(v is not None for v in means[rk])
-            extra += " " + " / ".join("—" if v is None else f"{v:.3g}" for v in means[rk]) + " |"
         logged |= {k for r in rows[:50] for k in r}
-        lines.append(f"| {lab} | {s['frames_per_seed'] / 1e6:.2f}M | {s['successes']:,} / {s['episodes']:,} | "
-                     f"{', '.join(map(str, s['per_window']))} | {', '.join(map(str, s['per_seed']))} | {dist} | {ev} |"
-                     + extra)
+        settings = _settings(rows)
+        for g, params in settings.items():
+            s = run_summary(rows, windows, frames, g)
+            lab = labels[i] if labels else d.name
+            if len(settings) > 1:
+                lab += " [" + ", ".join(f"{k}={_fmt(v)}" for k, v in params.items()) + "]"
+            dist = " / ".join("—" if v is None else f"{v:.0f}" for v in s["distinct_states"])
+            ev = ", ".join("/".join("—" if v is None else f"{v:.2f}" for v in e) for e in s["last_eval"])
+            means = sixth_means(rows, keys, frames, g)
+            extra = ""
+            for k, rk in zip(metrics, keys):
+                found[k] |= any(v is not None for v in means[rk])
+                extra += " " + " / ".join("—" if v is None else f"{v:.3g}" for v in means[rk]) + " |"
+            lines.append(f"| {lab} | {s['frames_per_seed'] / 1e6:.2f}M | {s['successes']:,} / {s['episodes']:,} | "
+                         f"{', '.join(map(str, s['per_window']))} | {', '.join(map(str, s['per_seed']))} | {dist} | "
+                         f"{ev} |" + extra)
     missing = [k for k, ok in found.items() if not ok]
     if missing:
         raise ValueError(f"no run logged {', '.join(missing)}; logged keys: {', '.join(sorted(logged))} "
