@@ -295,6 +295,25 @@ def test_target_kl_skips_the_minibatches_after_the_kl_passes_it():
         Trainer(tiny(target_kl=-0.1))
 
 
+def test_loss_sum_time_scales_the_gradient_by_the_rollout_length():
+    """loss_sum_time: the same losses (logged per sample) with T times the gradient, as the RIDE code's
+    sum over time of the mean over envs; so under RMSProp's eps the two updates differ."""
+    kw = dict(algo="impala", num_seeds=1, num_epochs=1, num_minibatches=1, max_grad_norm=1e9)
+    ups = {}
+    for summed in (False, True):
+        cfg = tiny(loss_sum_time=summed, **kw)
+        trainer = Trainer(cfg)
+        hp = jax.tree_util.tree_map(lambda x: x[0], batch_hparams(cfg))
+        s = jax.tree_util.tree_map(lambda x: x[0], trainer.init(run_keys(cfg), batch_hparams(cfg)))
+        ups[summed] = jax.jit(trainer.update_step)(s, hp, jnp.int32(0))
+    (s0, m0), (s1, m1) = ups[False], ups[True]
+    assert cfg.num_steps > 1
+    np.testing.assert_allclose(m1["grad_norm/joint"] / m0["grad_norm/joint"], cfg.num_steps, rtol=1e-4)
+    for k in ("loss/policy", "loss/value", "loss/entropy"):
+        np.testing.assert_allclose(m1[k], m0[k], rtol=1e-6)
+    assert not _same(s0.params, s1.params)
+
+
 def test_adv_center_false_scales_the_advantages_without_centring():
     """norm_adv centres and scales; adv_center=false only divides by the std, so signs are kept."""
     from jaxrl_gen.algos.registry import validate

@@ -376,6 +376,8 @@ class Trainer:
             total = pg - hp.ent_coef * entropy
         else:
             total = v_loss
+        if cfg.loss_sum_time:
+            total = total * cfg.num_steps
         metrics = {
             "loss/policy": pg, "loss/value": v_loss, "loss/entropy": entropy,
             "loss/approx_kl": ((ratio - 1) - jnp.log(ratio)).mean(),
