@@ -313,6 +313,11 @@ def test_summary_of_a_sweep_directory_has_one_row_per_setting(tmp_path, capsys):
     _, _, a, b = capsys.readouterr().out.splitlines()
     assert a.startswith("| part-000 [lr=0.0001] | 0.00M | 0 / 4 |")
     assert b.startswith("| part-000 [lr=0.002] | 0.00M | 2 / 4 |")
+    (tmp_path / "part-000" / "config.json").write_text(json.dumps({"config": {"bonus": "none", "algo": "impala"}}))
+    A.learning_curves([tmp_path / "part-000"], tmp_path / "c", threshold=0.4)
+    table = (tmp_path / "c" / "frames_to.md").read_text()
+    assert "| none (impala) [lr=0.0001] | None | 0/1 | never |" in table
+    assert "| none (impala) [lr=0.002] | None | 1/1 | 100 |" in table
 
 
 def test_read_metrics_falls_back_to_the_gzipped_results_copy_but_a_live_run_dir_does_not(tmp_path):

@@ -852,6 +852,17 @@ def _fmt(v: Any) -> str:
     return f"{v:g}" if isinstance(v, float) else str(v)
 
 
+def _params_label(label: str, params: dict[str, Any]) -> str:
+    """``label [lr=0.0003, ent_coef=0.01]``: a sweep setting named by its swept values."""
+    return f"{label} [" + ", ".join(f"{k}={_fmt(v)}" for k, v in params.items()) + "]"
+
+
+def _setting_label(series: dict[str, Any], g: Any) -> str:
+    """The label of setting ``g`` of one curves series: its swept values, or its index where none were logged."""
+    params = series.get("settings", {}).get(g)
+    return _params_label(series["label"], params) if params else f"{series['label']} [setting {g}]"
+
+
 def summary_markdown(run_dirs: Sequence[str | Path], labels: Sequence[str] | None = None, windows: int = 8,
                      frames: int | None = None, metrics: Sequence[str] = ()) -> str:
     """A markdown table of :func:`run_summary` per run directory (``frames``: a common span; one row
@@ -876,7 +887,7 @@ def summary_markdown(run_dirs: Sequence[str | Path], labels: Sequence[str] | Non
             s = run_summary(rows, windows, frames, g)
             lab = labels[i] if labels else d.name
             if len(settings) > 1:
-                lab += " [" + ", ".join(f"{k}={_fmt(v)}" for k, v in params.items()) + "]"
+                lab = _params_label(lab, params)
             dist = " / ".join("—" if v is None else f"{v:.0f}" for v in s["distinct_states"])
             ev = ", ".join("/".join("—" if v is None else f"{v:.2f}" for v in e) for e in s["last_eval"])
             means = sixth_means(rows, keys, frames, g)
@@ -915,7 +926,7 @@ def frames_to_markdown(series: list[dict[str, Any]], metric: str, threshold: flo
             mean = f"{np.mean(hit):,.0f}" if hit else "never"
             per = ", ".join("—" if f is None else f"{f:,}" for f in t["frames"].values())
             fin = np.array(list(t["final"].values()))
-            lab = s["label"] if len(s["frames_to"]) == 1 else f"{s['label']} [setting {g}]"
+            lab = s["label"] if len(s["frames_to"]) == 1 else _setting_label(s, g)
             low = ", ".join("—" if v is None else f"{v[0]:.2f} ({v[1] / 1e6:.2f}M)" for v in t["lowest"].values())
             lines.append(f"| {lab} | {s['env']} | {t['reached']}/{t['runs']} | {mean} | {per} | "
                          f"{fin.mean():.3f} ± {fin.std():.3f} | {low} |")
@@ -942,7 +953,8 @@ def learning_curves(run_dirs: Sequence[str | Path], out: str | Path, metric: str
             panels["frames_to"] = frames_to(rows, metric, threshold, smooth, episodes)
         if bonus != "none":
             panels["distinct"] = seed_curves(rows, f"{bonus}/distinct_states", smooth, episodes)
-        series.append({"dir": str(d), "label": base, "bonus": bonus, "algo": algo, "env": c.get("env"), **panels})
+        series.append({"dir": str(d), "label": base, "bonus": bonus, "algo": algo, "env": c.get("env"),
+                       "settings": _settings(rows), **panels})
     seen_labels = [s["label"] for s in series]
     for s in series:  # the same method twice: tell the directories apart
         if seen_labels.count(s["label"]) > 1 and not labels:
@@ -959,7 +971,7 @@ def learning_curves(run_dirs: Sequence[str | Path], out: str | Path, metric: str
             for g, cur in (s.get(key) or {}).items():
                 if len(cur["x"]) == 0:
                     continue
-                lab = s["label"] if len(s[key]) == 1 else f"{s['label']} [setting {g}]"
+                lab = s["label"] if len(s[key]) == 1 else _setting_label(s, g)
                 marker = "o" if len(cur["x"]) < 30 else None
                 ax.plot(cur["x"], cur["mean"], color=colour, label=lab, marker=marker, ms=3)
                 ax.fill_between(cur["x"], cur["mean"] - cur["std"], cur["mean"] + cur["std"], color=colour, alpha=0.2)
