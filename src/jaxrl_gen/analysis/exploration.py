@@ -965,12 +965,13 @@ def learning_curves(run_dirs: Sequence[str | Path], out: str | Path, metric: str
     plt = _plt()
     n_pan = 2 if has_distinct else 1
     fig, axes = plt.subplots(1, n_pan, figsize=(5.6 * n_pan, 4.0), squeeze=False)
+    colours: dict[tuple[int, Any], str] = {}  # one colour per (directory, setting), the same in both panels
     for s_i, s in enumerate(series):
-        colour = f"C{s_i % 10}"
         for ax, key, name in zip(axes[0], ("metric", "distinct"), (metric, "distinct states per episode")):
             for g, cur in (s.get(key) or {}).items():
                 if len(cur["x"]) == 0:
                     continue
+                colour = colours.setdefault((s_i, g), f"C{len(colours) % 10}")
                 lab = s["label"] if len(s[key]) == 1 else _setting_label(s, g)
                 marker = "o" if len(cur["x"]) < 30 else None
                 ax.plot(cur["x"], cur["mean"], color=colour, label=lab, marker=marker, ms=3)
