@@ -26,7 +26,8 @@ from jaxrl_gen.rundir import read_metrics
 METRICS = ("eval_test/return", "eval_train/return", "train/episode_return", "eval_test/success", "eval_train/success")
 
 
-def _label(params: dict[str, Any]) -> str:
+def params_label(params: dict[str, Any]) -> str:
+    """A sweep setting named by its swept values: ``lr=0.0003, ent_coef=0.01`` (``default`` if none)."""
     return ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in params.items()) or "default"
 
 
@@ -47,7 +48,7 @@ def load(dirs: list[Path]) -> list[dict[str, Any]]:
             cfg = json.loads((part / "config.json").read_text())["config"]
             for r in read_metrics(part):
                 s = r.get("setting", 0)
-                label = _label(settings[s]) if settings else f"{cfg['algo']}"
+                label = params_label(settings[s]) if settings else f"{cfg['algo']}"
                 rows.append({**r, "group": prefix + label, "task": cfg["env"], "source": str(d)})
     return rows
 

@@ -848,13 +848,11 @@ def _settings(rows: list[dict[str, Any]]) -> dict[int, dict[str, Any]]:
     return dict(sorted(out.items()))
 
 
-def _fmt(v: Any) -> str:
-    return f"{v:g}" if isinstance(v, float) else str(v)
-
-
 def _params_label(label: str, params: dict[str, Any]) -> str:
     """``label [lr=0.0003, ent_coef=0.01]``: a sweep setting named by its swept values."""
-    return f"{label} [" + ", ".join(f"{k}={_fmt(v)}" for k, v in params.items()) + "]"
+    from jaxrl_gen.report import params_label
+
+    return f"{label} [{params_label(params)}]"
 
 
 def _setting_label(series: dict[str, Any], g: Any) -> str:
@@ -883,11 +881,10 @@ def summary_markdown(run_dirs: Sequence[str | Path], labels: Sequence[str] | Non
         keys = _resolve_metrics(metrics, d)
         logged |= {k for r in rows[:50] for k in r}
         settings = _settings(rows)
+        base = labels[i] if labels else d.name
         for g, params in settings.items():
             s = run_summary(rows, windows, frames, g)
-            lab = labels[i] if labels else d.name
-            if len(settings) > 1:
-                lab = _params_label(lab, params)
+            lab = _params_label(base, params) if len(settings) > 1 else base
             dist = " / ".join("—" if v is None else f"{v:.0f}" for v in s["distinct_states"])
             ev = ", ".join("/".join("—" if v is None else f"{v:.2f}" for v in e) for e in s["last_eval"])
             means = sixth_means(rows, keys, frames, g)
