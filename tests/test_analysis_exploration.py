@@ -364,3 +364,6 @@ def test_runs_table_has_a_setting_column_only_for_a_sweep():
         assert table[0] == "| " + " | ".join(head + A.RUN_COLUMNS) + " |"
         assert {line.count("|") for line in table} == {len(head) + len(A.RUN_COLUMNS) + 1}
         assert table[-1].startswith("| mean +- std |") and table[-1].endswith("| 0.5 +- 0.5 |")
+    # cells: 4 significant digits, '-' where a value is missing (a run without a bonus has no reward column)
+    rows = [{"run": 0, "seed": 0, **{k: 1 / 3 for k in A.RUN_COLUMNS}, "mean_int_reward_per_step": None}]
+    assert A.runs_markdown({**base, "runs": rows}).splitlines()[-2].endswith("| 0.3333 | - |")
