@@ -325,11 +325,12 @@ class ExplorationBonus(IntrinsicReward):
     def update(self, state: Any, traj: dict[str, Any], hp: Any, key: jax.Array) -> tuple[Any, dict[str, jax.Array]]:
         feats = traj["intrinsic"][self.name]
         done = traj["done"]
+        factor = _episodic_factor(feats)
         metrics = {"distinct_states": nanmean(feats["distinct"].astype(jnp.float32), done),
-                   "episodic_factor": jnp.mean(_episodic_factor(feats))}
+                   "episodic_factor": jnp.mean(factor)}
         r_int = traj.get("int_reward", {}).get(self.name)
         if r_int is not None and self.kind == "ride":
-            metrics["impact"] = jnp.mean(r_int / _episodic_factor(feats))
+            metrics["impact"] = jnp.mean(r_int / factor)
         if r_int is not None and traj["action"].ndim == 2:
             for a, name in enumerate(ACTION_NAMES[: self.num_actions]):
                 metrics[f"reward_{name}"] = nanmean(r_int, traj["action"] == a)
