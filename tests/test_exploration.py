@@ -50,6 +50,7 @@ def recorded():
     return [_record("MultiRoom-N2-S4", steps=160), _record("KeyCorridorS3R1", steps=300, seed=1)]
 
 
+@pytest.mark.xdist_group("recorded")
 def test_state_keys_are_exact_on_recorded_episodes(recorded):
     for enc, keys, _ in recorded:
         by_state = {}
@@ -60,6 +61,7 @@ def test_state_keys_are_exact_on_recorded_episodes(recorded):
         assert len(by_state) > 30
 
 
+@pytest.mark.xdist_group("recorded")
 def test_episodic_counts_match_a_dict_reference(recorded):
     for enc, keys, done in recorded:
         T, N = done.shape
@@ -83,6 +85,7 @@ def test_episodic_counts_match_a_dict_reference(recorded):
         assert int(np.asarray(done).sum()) >= 4  # episodes did end (and the tables were cleared)
 
 
+@pytest.mark.xdist_group("recorded")
 def test_lifetime_counts_match_a_direct_mapped_reference(recorded):
     """A dict of bucket -> (tag, count), where a visit by another state evicts the bucket's state."""
     enc, keys, done = recorded[0]
@@ -163,6 +166,7 @@ def _module(kind, env, params, obs):
     return m, m.init(jax.random.PRNGKey(7), obs[0], m.num_actions)
 
 
+@pytest.mark.xdist_group("minigrid_batch")
 def test_rewards_by_hand(minigrid_batch):
     env, params, traj = minigrid_batch
     counts = jnp.array([[1.0], [1.0], [4.0]])
@@ -204,6 +208,7 @@ def test_rewards_by_hand(minigrid_batch):
                                rtol=1e-5)
 
 
+@pytest.mark.xdist_group("minigrid_batch")
 def test_bonus_has_no_gradient_into_its_models(minigrid_batch):
     env, params, traj = minigrid_batch
     m, st = _module("ride", env, params, traj["raw_obs"])
@@ -217,6 +222,7 @@ def test_bonus_has_no_gradient_into_its_models(minigrid_batch):
     assert float(jnp.abs(jax.tree_util.tree_leaves(g["embed"])[0]).max()) > 0
 
 
+@pytest.mark.xdist_group("minigrid_batch")
 def test_on_step_keys_on_the_final_state_of_finished_episodes(minigrid_batch):
     env, params, _ = minigrid_batch
     m = X.ExplorationBonus("ride", env, params)

@@ -16,6 +16,8 @@ from jaxrl_gen.launch import train_run
 from jaxrl_gen.sharding import choose_layout
 
 HERE = Path(__file__).resolve().parent
+# the tests of the 4-device subprocess run on one xdist worker (--dist loadgroup), so it runs once
+SHARED = pytest.mark.xdist_group("sharded")
 KEYS = ("loss/value", "loss/policy", "loss/entropy", "train/reward", "eval_test/return", "eval_train/return")
 
 
@@ -42,18 +44,21 @@ def _compare(a, b, rtol, atol):
                 np.testing.assert_allclose(ra[k], rb[k], rtol=rtol, atol=atol, err_msg=k)
 
 
+@SHARED
 def test_runs_split_across_devices_equal_one_device(sharded):
     _, res = sharded
     assert res["layout_runs"] == "runs"
     _compare(res["runs_1"], res["runs_4"], rtol=1e-5, atol=1e-6)
 
 
+@SHARED
 def test_data_parallel_matches_single_device(sharded):
     _, res = sharded
     assert res["layout_envs"] == "envs"
     _compare(res["envs_1"], res["envs_4"], rtol=2e-3, atol=1e-4)
 
 
+@SHARED
 def test_run_dir_written_on_4_devices_resumes_on_1(sharded):
     out, _ = sharded
     cfg = tiny(num_seeds=4, total_steps=4 * 8 * 6)
