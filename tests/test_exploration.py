@@ -148,11 +148,12 @@ def test_episodic_counts_by_hand():
 def minigrid_batch():
     """Three MiniGrid transitions (T=3, N=1) from a real level, one of them a no-op ``drop``."""
     env, params = registry.make("MultiRoom-N2-S4")
-    obs, state = env.reset_to_level(jnp.int32(3), params)
+    obs, state = jax.jit(env.reset_to_level)(jnp.int32(3), params)
     actions = [0, 4, 1]  # left, drop (nothing carried: no change), right
     obs_l, next_l = [], []
+    step = jax.jit(env.step)
     for a in actions:
-        nxt, state, *_ = env.step(jax.random.PRNGKey(0), state, jnp.int32(a), params)
+        nxt, state, *_ = step(jax.random.PRNGKey(0), state, jnp.int32(a), params)
         obs_l.append(obs)
         next_l.append(nxt)
         obs = nxt
@@ -163,7 +164,7 @@ def minigrid_batch():
 
 def _module(kind, env, params, obs):
     m = X.ExplorationBonus(kind, env, params, count_table_bits=8)
-    return m, m.init(jax.random.PRNGKey(7), obs[0], m.num_actions)
+    return m, jax.jit(m.init, static_argnums=2)(jax.random.PRNGKey(7), obs[0], m.num_actions)
 
 
 @pytest.mark.xdist_group("minigrid_batch")
@@ -175,7 +176,7 @@ def test_rewards_by_hand(minigrid_batch):
     for kind in ("ride", "no_episodic_counts", "only_episodic_counts", "icm", "rnd", "count"):
         m, st = _module(kind, env, params, traj["raw_obs"])
         tr = {**traj, "intrinsic": {kind: {"episodic_count": counts, "count": 2 * counts}}}
-        rewards[kind] = np.asarray(m.reward(st, tr))[:, 0]
+        rewards[kind] = np.asarray(jax.jit(m.reward)(st, tr))[:, 0]
         p = st.get("params")
         emb = lambda q, o: X.StateEmbedding().apply(q, o[:, 0])
         if kind in ("ride", "no_episodic_counts", "icm"):
@@ -186,9 +187,9 @@ def test_rewards_by_hand(minigrid_batch):
                 # the update logs the reward's two factors: the mean impact and the mean 1/sqrt(N_ep)
                 feats = {**tr["intrinsic"][kind], "distinct": jnp.ones((3, 1), jnp.int32)}
                 hp = types.SimpleNamespace(coefs={})
-                _, met = m.update(st, {**tr, "intrinsic": {kind: feats},
-                                       "int_reward": {kind: jnp.asarray(rewards[kind])[:, None]}}, hp,
-                                  jax.random.PRNGKey(0))
+                _, met = jax.jit(lambda s, t, k: m.update(s, t, hp, k))(
+                    st, {**tr, "intrinsic": {kind: feats}, "int_reward": {kind: jnp.asarray(rewards[kind])[:, None]}},
+                    jax.random.PRNGKey(0))
                 np.testing.assert_allclose(float(met["impact"]), impact.mean(), rtol=1e-5)
                 np.testing.assert_allclose(float(met["episodic_factor"]), np.mean([1, 1, 0.5]), rtol=1e-6)
             elif kind == "no_episodic_counts":
@@ -213,12 +214,12 @@ def test_bonus_has_no_gradient_into_its_models(minigrid_batch):
     env, params, traj = minigrid_batch
     m, st = _module("ride", env, params, traj["raw_obs"])
     tr = {**traj, "intrinsic": {"ride": {"episodic_count": jnp.ones((3, 1))}}}
-    g = jax.grad(lambda p: m.reward({**st, "params": p}, tr).sum())(st["params"])
+    g = jax.jit(jax.grad(lambda p: m.reward({**st, "params": p}, tr).sum()))(st["params"])
     assert all(float(jnp.abs(x).max()) == 0.0 for x in jax.tree_util.tree_leaves(g))
     # while the models' own loss does train the embedding
     hp = batch_hparams(config_for("ppo"), 1)
     hp1 = jax.tree_util.tree_map(lambda x: x[0], hp)
-    g = jax.grad(lambda p: m.losses(p, st, tr, hp1)[0])(st["params"])
+    g = jax.jit(jax.grad(lambda p: m.losses(p, st, tr, hp1)[0]))(st["params"])
     assert float(jnp.abs(jax.tree_util.tree_leaves(g["embed"])[0]).max()) > 0
 
 
@@ -226,16 +227,17 @@ def test_bonus_has_no_gradient_into_its_models(minigrid_batch):
 def test_on_step_keys_on_the_final_state_of_finished_episodes(minigrid_batch):
     env, params, _ = minigrid_batch
     m = X.ExplorationBonus("ride", env, params)
-    _, s0 = jax.vmap(env.reset_to_level, in_axes=(0, None))(jnp.arange(2), params)
-    _, s1 = jax.vmap(env.reset_to_level, in_axes=(0, None))(jnp.arange(2, 4), params)
+    reset = jax.jit(jax.vmap(env.reset_to_level, in_axes=(0, None)))
+    _, s0 = reset(jnp.arange(2), params)
+    _, s1 = reset(jnp.arange(2, 4), params)
     obs = jnp.zeros((2, 7, 7, 3), jnp.uint8)
-    ep = m.init_episodic(2, obs, s0)
-    tr = Transition(obs, jnp.zeros(2, jnp.int32), obs, jnp.array([True, False]), obs, s1, s0)
-    ep, feats = m.on_step({}, ep, tr)
+    ep = jax.jit(m.init_episodic, static_argnums=0)(2, obs, s0)
+    act = jnp.zeros(2, jnp.int32)
+    on_step = jax.jit(lambda e, done: m.on_step({}, e, Transition(obs, act, obs, done, obs, s1, s0)))
+    ep, feats = on_step(ep, jnp.array([True, False]))
     assert feats["episodic_count"].tolist() == [1.0, 1.0]
     assert ep["visits"]["size"].tolist() == [0, 1]  # the finished episode's table is cleared
-    tr = Transition(obs, jnp.zeros(2, jnp.int32), obs, jnp.array([False, False]), obs, s1, s0)
-    _, feats = m.on_step({}, ep, tr)
+    _, feats = on_step(ep, jnp.array([False, False]))
     assert feats["episodic_count"].tolist() == [1.0, 2.0]
 
 
