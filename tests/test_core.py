@@ -60,8 +60,8 @@ def test_vmapped_seed_equals_single_run():
 @pytest.mark.slow
 @pytest.mark.parametrize("algo, opts", [
     ("ppo", dict(total_steps=40_000, num_epochs=4, num_minibatches=4, log_every=10)),
-    # the V-trace learner (one gradient step per rollout) learns too; it needs ~10x PPO's frames
-    ("impala", dict(total_steps=120_000, lr=3e-3, log_every=40)),
+    # the V-trace learner (one gradient step per rollout, at its registry defaults) learns too, with more frames
+    ("impala", dict(total_steps=60_000, log_every=20)),
 ])
 def test_learns_gridnav_well_above_random(algo, opts):
     cfg = tiny(algo, num_envs=16, num_steps=32, hidden=[64, 64], num_levels=0, num_eval_envs=64, eval_steps=20,

@@ -74,9 +74,9 @@ class Config:
                           choices=("clip", "pg"))
     value_clip: bool = _f(True, "clip the value loss around the rollout values")
     loss_sum_time: bool = _f(False, "scale the policy, value and entropy losses by the rollout length T: a sum over "
-                             "time of the mean over envs, as TorchBeast and the RIDE code compute them (not a mean "
-                             "over both); the gradient is T times larger, which matters against RMSProp's eps and "
-                             "the gradient clip")
+                             "time of the mean over envs, as the RIDE code computes them (TorchBeast sums over the "
+                             "envs too), not a mean over both; the gradient is T times larger, which matters against "
+                             "RMSProp's eps and the gradient clip (on by default for --algo impala)")
     norm_adv: bool = _f(True, "normalise advantages over the rollout")
     adv_center: bool = _f(True, "with norm_adv, subtract the rollout's mean advantage before dividing by its std "
                           "(false: divide only, so each advantage keeps its sign)")

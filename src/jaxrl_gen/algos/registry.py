@@ -35,10 +35,12 @@ register(AlgoSpec(
 ))
 register(AlgoSpec(
     "impala", "IMPALA-style actor-critic: V-trace targets (rho-bar = c-bar = 1), policy gradient, RMSProp, "
-    "one pass per rollout",
+    "one pass per rollout, losses summed over the rollout's steps (mean over envs)",
+    # loss_sum_time: the RIDE code (and TorchBeast's IMPALA) sums each loss over time; a mean over T leaves most gradients
+    # far below RMSProp's eps (1e-5, outside the square root) and the steps ~40x too small
     {"advantage": "vtrace", "policy_loss": "pg", "num_epochs": 1, "num_minibatches": 1, "optimizer": "rmsprop",
      "value_clip": False, "norm_adv": False, "gae_lambda": 1.0, "lr": 1e-3, "max_grad_norm": 40.0,
-     "ent_coef": 0.01},
+     "ent_coef": 0.01, "loss_sum_time": True},
 ))
 
 
