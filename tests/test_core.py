@@ -60,7 +60,7 @@ def test_vmapped_seed_equals_single_run():
 @pytest.mark.slow
 @pytest.mark.parametrize("algo, opts", [
     ("ppo", dict(total_steps=40_000, num_epochs=4, num_minibatches=4, log_every=10)),
-    # the V-trace learner (one gradient step per rollout, at its registry defaults) learns too, with more frames
+    # the V-trace learner (one gradient step per rollout, at its registry defaults) learns too, on 1.5x the frames
     ("impala", dict(total_steps=60_000, log_every=20)),
 ])
 def test_learns_gridnav_well_above_random(algo, opts):
