@@ -17,7 +17,8 @@
 #   WHEELS: the wheel folder to install (default .whl; `../shared/tools/gpu-wheels.sh .whl-lean distrax` builds
 #   the 7 MB this script needs, where .whl is 39 MB).
 # Across leases (a machine is given back after 30 minutes held, and each session has its own):
-#   CKPT=1 packs each run's latest checkpoint into its runs_<task>.tgz as well. Put those tarballs in
+#   CKPT=1 packs each run's latest checkpoint into its runs_<task>.tgz as well (where that comes to over the 16 MB a
+#   file may bring back, the checkpoints go one run per runs_<run>.ckpt.tgz instead). Put those tarballs in
 #   CARRY (default .study, an ignored folder) and carry it (with a lean WHEELS folder, to stay under the
 #   64 MiB a call may take): a call that finds a fresh machine unpacks them and resumes each unfinished
 #   run from its checkpoint before it starts any new spec (RESUME_ARGS: flags for those, e.g. --total-steps).
@@ -77,10 +78,24 @@ pack() {  # what the runs have written so far, into $OUT; each tgz written aside
   for d in "$S"/runs/*/; do
     n=$(basename "$d"); [ "$n" = logs ] && continue; echo "${n%-*}"
   done | sort -u | while read -r task; do
+    dirs=$(cd "$S/runs" && for d in "$task"-*/; do d=${d%/}; [ "${d%-*}" = "$task" ] && echo "$d"; done)
     ex=(--exclude=lock); [ "${CKPT:-0}" = 1 ] || ex+=(--exclude=checkpoint)
-    tar czf "$OUT/.runs_$task.tgz" -C "$S/runs" "${ex[@]}" $(cd "$S/runs" && ls -d "$task"-*) \
-      && mv "$OUT/.runs_$task.tgz" "$OUT/runs_$task.tgz"
-    [ "$(stat -c %s "$OUT/runs_$task.tgz")" -gt 16000000 ] && echo "$(date +%T) runs_$task.tgz is over 16 MB: it will not come back" >> "$S/progress.log"
+    # shellcheck disable=SC2086
+    tar czf "$OUT/.runs_$task.tgz" -C "$S/runs" "${ex[@]}" $dirs && mv "$OUT/.runs_$task.tgz" "$OUT/runs_$task.tgz"
+    if [ "$(stat -c %s "$OUT/runs_$task.tgz")" -gt 16000000 ] && [ "${CKPT:-0}" = 1 ]; then
+      # over what a file may bring back: the metrics alone, and each run's checkpoint in a tarball of its own
+      # (named runs_*.tgz too, so a later lease unpacks it over the run's directory like the rest)
+      # shellcheck disable=SC2086
+      tar czf "$OUT/.runs_$task.tgz" -C "$S/runs" --exclude=lock --exclude=checkpoint $dirs \
+        && mv "$OUT/.runs_$task.tgz" "$OUT/runs_$task.tgz"
+      for d in $dirs; do
+        [ -d "$S/runs/$d/checkpoint" ] && tar czf "$OUT/.runs_$d.ckpt.tgz" -C "$S/runs" "$d/checkpoint" \
+          && mv "$OUT/.runs_$d.ckpt.tgz" "$OUT/runs_$d.ckpt.tgz"
+      done
+    fi
+    for f in "$OUT/runs_$task.tgz" $(for d in $dirs; do echo "$OUT/runs_$d.ckpt.tgz"; done); do
+      [ -f "$f" ] && [ "$(stat -c %s "$f")" -gt 16000000 ] && echo "$(date +%T) $(basename "$f") is over 16 MB: it will not come back" >> "$S/progress.log"
+    done
   done
   tar czf "$OUT/.logs.tgz" -C "$S" progress.log runs/logs && mv "$OUT/.logs.tgz" "$OUT/logs.tgz"
 }
