@@ -73,6 +73,7 @@ if [ $# -gt 0 ] || { ls "${CARRY:-.study}"/runs_*.tgz > /dev/null 2>&1 && ! pgre
   setsid nohup bash "$0" __launch "$@" > /dev/null 2>&1 < /dev/null &
 fi
 running() { [ "$(runs)" -gt 0 ] || pgrep -f "ride_study.sh __launch" > /dev/null; }
+limit=${PACK_LIMIT:-16000000}  # the most bytes one file under $OUT may have and still come back
 pack() {  # what the runs have written so far, into $OUT; each tgz written aside, then renamed
   cp "$S/gpu.txt" "$OUT/"
   for d in "$S"/runs/*/; do
@@ -82,7 +83,7 @@ pack() {  # what the runs have written so far, into $OUT; each tgz written aside
     ex=(--exclude=lock); [ "${CKPT:-0}" = 1 ] || ex+=(--exclude=checkpoint)
     # shellcheck disable=SC2086
     tar czf "$OUT/.runs_$task.tgz" -C "$S/runs" "${ex[@]}" $dirs && mv "$OUT/.runs_$task.tgz" "$OUT/runs_$task.tgz"
-    if [ "$(stat -c %s "$OUT/runs_$task.tgz")" -gt 16000000 ] && [ "${CKPT:-0}" = 1 ]; then
+    if [ "$(stat -c %s "$OUT/runs_$task.tgz")" -gt "$limit" ] && [ "${CKPT:-0}" = 1 ]; then
       # over what a file may bring back: the metrics alone, and each run's checkpoint in a tarball of its own
       # (named runs_*.tgz too, so a later lease unpacks it over the run's directory like the rest)
       # shellcheck disable=SC2086
@@ -94,11 +95,12 @@ pack() {  # what the runs have written so far, into $OUT; each tgz written aside
       done
     fi
     for f in "$OUT/runs_$task.tgz" $(for d in $dirs; do echo "$OUT/runs_$d.ckpt.tgz"; done); do
-      [ -f "$f" ] && [ "$(stat -c %s "$f")" -gt 16000000 ] && echo "$(date +%T) $(basename "$f") is over 16 MB: it will not come back" >> "$S/progress.log"
+      [ -f "$f" ] && [ "$(stat -c %s "$f")" -gt "$limit" ] && echo "$(date +%T) $(basename "$f") is over $limit bytes: it will not come back" >> "$S/progress.log"
     done
   done
   tar czf "$OUT/.logs.tgz" -C "$S" progress.log runs/logs && mv "$OUT/.logs.tgz" "$OUT/logs.tgz"
 }
+[ "$cap" = __pack ] && { pack; exit 0; }  # pack only (tests/test_ride_study.py)
 stop_at=$(( t0 + cap - ${STOP:-0} * 60 ))
 sleep 30
 last=$(date +%s)

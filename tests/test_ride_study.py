@@ -1,0 +1,54 @@
+"""The GPU study script's packing (`experiments/ride_study.sh __pack`): one tarball per task holding that task's
+runs only, and, with checkpoints over the size a device file may come back with, one checkpoint tarball per run."""
+
+import os
+import shutil
+import subprocess
+import tarfile
+from pathlib import Path
+
+import pytest
+
+SCRIPT = Path(__file__).resolve().parents[1] / "experiments" / "ride_study.sh"
+
+
+def _names(path: Path) -> set[str]:
+    with tarfile.open(path) as t:
+        return {m.name for m in t.getmembers() if m.isfile()}
+
+
+def _pack(tmp_path: Path, ckpt: int, limit: int) -> Path:
+    study, out = tmp_path / f"study{ckpt}", tmp_path / f"out{ckpt}"
+    (study / "src").mkdir(parents=True)  # a study already set up: no install, no GPU monitor
+    (study / "runs" / "logs").mkdir(parents=True)
+    (study / "gpu.txt").write_text("no GPU\n")
+    (study / "progress.log").write_text("")
+    # task "A" has two runs; "A-big" is another task whose name starts with A's
+    for run, size in (("A-ride", 3000), ("A-none", 3000), ("A-big-ride", 10)):
+        (study / "runs" / run / "checkpoint").mkdir(parents=True)
+        (study / "runs" / run / "metrics.jsonl").write_text('{"update": 0}\n')
+        (study / "runs" / run / "checkpoint" / "state").write_bytes(os.urandom(size))
+    out.mkdir()
+    env = {**os.environ, "STUDY": str(study), "OUT": str(out), "CKPT": str(ckpt), "PACK_LIMIT": str(limit),
+           "NO_WHEELS": "1"}
+    r = subprocess.run(["bash", str(SCRIPT), "__pack"], cwd=tmp_path, env=env, capture_output=True, text=True,
+                       timeout=60)
+    assert r.returncode == 0, r.stderr
+    return out
+
+
+@pytest.mark.skipif(shutil.which("tar") is None, reason="needs tar")
+def test_pack_keeps_tasks_apart_and_splits_checkpoints_over_the_limit(tmp_path):
+    out = _pack(tmp_path, ckpt=1, limit=2000)
+    # A's runs with checkpoints come to over the limit: its tarball has the metrics, each run's checkpoint its own
+    assert _names(out / "runs_A.tgz") == {"A-ride/metrics.jsonl", "A-none/metrics.jsonl"}
+    assert _names(out / "runs_A-ride.ckpt.tgz") == {"A-ride/checkpoint/state"}
+    assert _names(out / "runs_A-none.ckpt.tgz") == {"A-none/checkpoint/state"}
+    # the small task keeps its checkpoint in its one tarball
+    assert _names(out / "runs_A-big.tgz") == {"A-big-ride/metrics.jsonl", "A-big-ride/checkpoint/state"}
+    assert {p.name for p in out.iterdir()} == {"gpu.txt", "logs.tgz", "runs_A.tgz", "runs_A-big.tgz",
+                                               "runs_A-ride.ckpt.tgz", "runs_A-none.ckpt.tgz"}
+
+    out0 = _pack(tmp_path, ckpt=0, limit=2000)  # without CKPT: metrics only, whatever the size
+    assert _names(out0 / "runs_A.tgz") == {"A-ride/metrics.jsonl", "A-none/metrics.jsonl"}
+    assert not list(out0.glob("*.ckpt.tgz"))
