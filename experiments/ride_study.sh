@@ -80,15 +80,21 @@ pack() {  # what the runs have written so far, into $OUT; each tgz written aside
     n=$(basename "$d"); [ "$n" = logs ] && continue; echo "${n%-*}"
   done | sort -u | while read -r task; do
     dirs=$(cd "$S/runs" && for d in "$task"-*/; do d=${d%/}; [ "${d%-*}" = "$task" ] && echo "$d"; done)
-    ex=(--exclude=lock); [ "${CKPT:-0}" = 1 ] || ex+=(--exclude=checkpoint)
-    # shellcheck disable=SC2086
-    tar czf "$OUT/.runs_$task.tgz" -C "$S/runs" "${ex[@]}" $dirs && mv "$OUT/.runs_$task.tgz" "$OUT/runs_$task.tgz"
-    if [ "$(stat -c %s "$OUT/runs_$task.tgz")" -gt "$limit" ] && [ "${CKPT:-0}" = 1 ]; then
-      # over what a file may bring back: the metrics alone, and each run's checkpoint in a tarball of its own
-      # (named runs_*.tgz too, so a later lease unpacks it over the run's directory like the rest)
+    # with CKPT=1, a task whose tarball with checkpoints came to over what a file may bring back is split from then
+    # on (the marker stays in $S, so later packs compress its checkpoints once): the metrics alone, and each run's
+    # checkpoint in a tarball of its own (named runs_*.tgz too, so a later lease unpacks it over the run's directory)
+    split=$S/.split_$task
+    if [ "${CKPT:-0}" = 1 ] && [ ! -e "$split" ]; then
+      # shellcheck disable=SC2086
+      tar czf "$OUT/.runs_$task.tgz" -C "$S/runs" --exclude=lock $dirs && mv "$OUT/.runs_$task.tgz" "$OUT/runs_$task.tgz"
+      [ "$(stat -c %s "$OUT/runs_$task.tgz")" -gt "$limit" ] && touch "$split"
+    fi
+    if [ "${CKPT:-0}" != 1 ] || [ -e "$split" ]; then
       # shellcheck disable=SC2086
       tar czf "$OUT/.runs_$task.tgz" -C "$S/runs" --exclude=lock --exclude=checkpoint $dirs \
         && mv "$OUT/.runs_$task.tgz" "$OUT/runs_$task.tgz"
+    fi
+    if [ "${CKPT:-0}" = 1 ] && [ -e "$split" ]; then
       for d in $dirs; do
         [ -d "$S/runs/$d/checkpoint" ] && tar czf "$OUT/.runs_$d.ckpt.tgz" -C "$S/runs" "$d/checkpoint" \
           && mv "$OUT/.runs_$d.ckpt.tgz" "$OUT/runs_$d.ckpt.tgz"
