@@ -20,7 +20,8 @@ from jaxrl_gen.analysis.exploration import load_runs
 
 def nu_table(run_dir: str, eps: float) -> str:
     _, state, runs, info = load_runs(run_dir)
-    nus = [x for path, x in jax.tree_util.tree_leaves_with_path(state.opt_state) if "nu" in jax.tree_util.keystr(path)]
+    nus = [x for path, x in jax.tree_util.tree_leaves_with_path(state.opt_state)
+           if any(getattr(k, "name", None) == "nu" for k in path)]  # the field ``nu`` of optax's RMSProp state
     if not nus:
         raise SystemExit(f"{run_dir}: the checkpoint's optimiser state has no RMSProp nu (optimizer = adam?)")
     lines = [f"checkpoint after update {info['checkpoint'].get('update')} of {run_dir}", "",
