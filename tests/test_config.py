@@ -33,8 +33,26 @@ def test_base_cycle_and_bad_base_are_errors(tmp_path: Path):
         load_file(_write(tmp_path, "c.toml", 'base = "missing.toml"\n'))
     with pytest.raises(ConfigError, match="'base' must be"):
         load_file(_write(tmp_path, "d.toml", "base = 3\n"))
+    with pytest.raises(ConfigError, match="'base' must be"):
+        load_file(_write(tmp_path, "d2.toml", "base = []\n"))
     with pytest.raises(ConfigError, match="e.toml"):
         load_file(_write(tmp_path, "e.toml", "lr = = 1\n"))
+
+
+def test_list_of_bases_merges_left_to_right(tmp_path: Path):
+    _write(tmp_path, "common.toml", "gamma = 0.9\nlr = 0.1\n")
+    _write(tmp_path, "task.toml", 'base = "common.toml"\nenv = "MultiRoom-N4-S5"\nlr = 0.2\ncoefs = { inv_coef = 0.5 }\n')
+    _write(tmp_path, "learner.toml", 'base = "common.toml"\nnum_envs = 8\ncoefs = { fwd_coef = 2.0 }\n')
+    both = _write(tmp_path, "both.toml", 'base = ["task.toml", "learner.toml"]\nnum_steps = 4\n')
+    # learner.toml comes last, so its chain's lr (0.1, from common.toml) wins over task.toml's 0.2;
+    # including common.toml twice (a diamond) is not a cycle
+    assert load_file(both) == {
+        "gamma": 0.9, "lr": 0.1, "env": "MultiRoom-N4-S5", "num_envs": 8, "num_steps": 4,
+        "coefs": {"inv_coef": 0.5, "fwd_coef": 2.0},
+    }
+    loop = _write(tmp_path, "loop.toml", 'base = ["task.toml", "loop.toml"]\n')
+    with pytest.raises(ConfigError, match="include each other"):
+        load_file(loop)
 
 
 def test_candidate_preset_is_its_base_plus_its_changes():

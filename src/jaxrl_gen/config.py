@@ -253,17 +253,24 @@ def load_file(path: str | Path, _chain: tuple[Path, ...] = ()) -> dict[str, Any]
 
     A file may start from another with ``base = "other.toml"`` (a path relative to the file): its
     options are the base file's, overridden by its own (tables such as ``coefs`` key by key), so a
-    variant preset names only what it changes. Bases may chain; a cycle is an error."""
+    variant preset names only what it changes. ``base`` may also list several files, e.g. a task preset
+    and a learner: they merge left to right (a later file's options win), then the file's own on top.
+    Bases may chain; a cycle is an error."""
     path = Path(path)
     if path.resolve() in _chain:
         raise ConfigError(f"config files include each other: {' -> '.join(map(str, (*_chain, path.resolve())))}")
     data = _read(path)
-    parent = data.pop("base", None)
-    if parent is None:
+    parents = data.pop("base", None)
+    if parents is None:
         return data
-    if not isinstance(parent, str):
-        raise ConfigError(f"{path}: 'base' must be the path of one config file, got {parent!r}")
-    return _merge(load_file(path.parent / parent, (*_chain, path.resolve())), data)
+    if isinstance(parents, str):
+        parents = [parents]
+    if not (isinstance(parents, list) and parents and all(isinstance(b, str) for b in parents)):
+        raise ConfigError(f"{path}: 'base' must be the path of a config file or a list of paths, got {parents!r}")
+    merged: dict[str, Any] = {}
+    for parent in parents:
+        merged = _merge(merged, load_file(path.parent / parent, (*_chain, path.resolve())))
+    return _merge(merged, data)
 
 
 def build(options: dict[str, Any], base: Config | None = None) -> Config:
