@@ -8,6 +8,8 @@
 # have written so far into $OUT: one runs_<task>.tgz per task (no checkpoints, unless CKPT=1), logs.tgz (each run's
 # log and progress.log: every 20 s, GPU utilisation and memory and each run's env_steps), gpu.txt;
 # it also packs every PACK_EVERY s (default 60) while it waits, so a call cut off early still brings them back.
+# A call brings back at most 8 files: a task whose runs had all ended by an earlier call's last pack is not packed
+# again (PACK_ALL=1 packs it anyway), and progress.log says when $OUT holds more than MAX_FILES (default 8).
 # Usage on the device: bash experiments/ride_study.sh SECONDS [CONFIG:METHOD ...]
 #   the specs start in order, at most MAX_RUNNING (default: all) at a time, from a detached launcher
 #   that goes on across calls: give them to the first call only (a later call may add new ones);
@@ -74,39 +76,52 @@ if [ $# -gt 0 ] || { ls "${CARRY:-.study}"/runs_*.tgz > /dev/null 2>&1 && ! pgre
 fi
 running() { [ "$(runs)" -gt 0 ] || pgrep -f "ride_study.sh __launch" > /dev/null; }
 limit=${PACK_LIMIT:-16000000}  # the most bytes one file under $OUT may have and still come back
-pack() {  # what the runs have written so far, into $OUT; each tgz written aside, then renamed
+tgz() {  # tgz NAME TAR-ARGS...: $OUT/NAME, written aside, then renamed; tar's status 1 (a metrics file grew
+  # while it was read) still leaves a whole archive, with that file as far as it had been read
+  local name=$1; shift
+  tar czf "$OUT/.$name" "$@" 2> /dev/null; [ $? -le 1 ] && mv "$OUT/.$name" "$OUT/$name"
+}
+pack() {  # pack [final]: what the runs have written so far, into $OUT
+  # a call brings back at most 8 files, so a task is left out once a call's final pack has brought it back with
+  # none of its runs going, until its set of runs changes (its marker holds that set; PACK_ALL=1 packs every task)
   cp "$S/gpu.txt" "$OUT/"
   for d in "$S"/runs/*/; do
     n=$(basename "$d"); [ "$n" = logs ] && continue; echo "${n%-*}"
   done | sort -u | while read -r task; do
     dirs=$(cd "$S/runs" && for d in "$task"-*/; do d=${d%/}; [ "${d%-*}" = "$task" ] && echo "$d"; done)
+    done_mark=$S/.delivered_$task
+    [ "${PACK_ALL:-0}" != 1 ] && [ -f "$done_mark" ] && [ "$(cat "$done_mark")" = "$dirs" ] && continue
+    going=0
+    for d in $dirs; do pgrep -f "jaxrl_gen.run .*$S/runs/$d( |$)" > /dev/null && going=1; done
     # with CKPT=1, a task whose tarball with checkpoints came to over what a file may bring back is split from then
     # on (the marker stays in $S, so later packs compress its checkpoints once): the metrics alone, and each run's
     # checkpoint in a tarball of its own (named runs_*.tgz too, so a later lease unpacks it over the run's directory)
     split=$S/.split_$task
     if [ "${CKPT:-0}" = 1 ] && [ ! -e "$split" ]; then
       # shellcheck disable=SC2086
-      tar czf "$OUT/.runs_$task.tgz" -C "$S/runs" --exclude=lock $dirs && mv "$OUT/.runs_$task.tgz" "$OUT/runs_$task.tgz"
+      tgz "runs_$task.tgz" -C "$S/runs" --exclude=lock $dirs
       [ "$(stat -c %s "$OUT/runs_$task.tgz")" -gt "$limit" ] && touch "$split"
     fi
     if [ "${CKPT:-0}" != 1 ] || [ -e "$split" ]; then
       # shellcheck disable=SC2086
-      tar czf "$OUT/.runs_$task.tgz" -C "$S/runs" --exclude=lock --exclude=checkpoint $dirs \
-        && mv "$OUT/.runs_$task.tgz" "$OUT/runs_$task.tgz"
+      tgz "runs_$task.tgz" -C "$S/runs" --exclude=lock --exclude=checkpoint $dirs
     fi
     if [ "${CKPT:-0}" = 1 ] && [ -e "$split" ]; then
       for d in $dirs; do
-        [ -d "$S/runs/$d/checkpoint" ] && tar czf "$OUT/.runs_$d.ckpt.tgz" -C "$S/runs" "$d/checkpoint" \
-          && mv "$OUT/.runs_$d.ckpt.tgz" "$OUT/runs_$d.ckpt.tgz"
+        [ -d "$S/runs/$d/checkpoint" ] && tgz "runs_$d.ckpt.tgz" -C "$S/runs" "$d/checkpoint"
       done
     fi
+    [ "${1:-}" = final ] && [ "$going" = 0 ] && echo "$dirs" > "$done_mark"
     for f in "$OUT/runs_$task.tgz" $(for d in $dirs; do echo "$OUT/runs_$d.ckpt.tgz"; done); do
       [ -f "$f" ] && [ "$(stat -c %s "$f")" -gt "$limit" ] && echo "$(date +%T) $(basename "$f") is over $limit bytes: it will not come back" >> "$S/progress.log"
     done
   done
-  tar czf "$OUT/.logs.tgz" -C "$S" progress.log runs/logs && mv "$OUT/.logs.tgz" "$OUT/logs.tgz"
+  tgz logs.tgz -C "$S" progress.log runs/logs
+  n=$(find "$OUT" -maxdepth 1 -type f ! -name '.*' | wc -l)
+  [ "$n" -gt "${MAX_FILES:-8}" ] && echo "$(date +%T) $n files in \$OUT, over the ${MAX_FILES:-8} a call brings back" >> "$S/progress.log"
+  return 0
 }
-[ "$cap" = __pack ] && { pack; exit 0; }  # pack only (tests/test_ride_study.py)
+[ "$cap" = __pack ] && { pack "${1:-}"; exit 0; }  # pack only: __pack [final] (tests/test_ride_study.py)
 stop_at=$(( t0 + cap - ${STOP:-0} * 60 ))
 sleep 30
 last=$(date +%s)
@@ -120,5 +135,5 @@ if [ "${STOP:-0}" = 1 ]; then
   pkill -TERM -f "jaxrl_gen.run .*$S/runs/"
   while running && [ "$(date +%s)" -lt $(( t0 + cap )) ]; do sleep 2; done
 fi
-pack
+pack final
 tail -n 12 "$S/progress.log"

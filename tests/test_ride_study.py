@@ -17,22 +17,33 @@ def _names(path: Path) -> set[str]:
         return {m.name for m in t.getmembers() if m.isfile()}
 
 
-def _pack(tmp_path: Path, ckpt: int, limit: int) -> Path:
-    study, out = tmp_path / f"study{ckpt}", tmp_path / f"out{ckpt}"
+def _study(tmp_path: Path, name: str) -> Path:
+    study = tmp_path / name
     (study / "src").mkdir(parents=True)  # a study already set up: no install, no GPU monitor
     (study / "runs" / "logs").mkdir(parents=True)
     (study / "gpu.txt").write_text("no GPU\n")
     (study / "progress.log").write_text("")
     # task "A" has two runs; "A-big" is another task whose name starts with A's
     for run, size in (("A-ride", 3000), ("A-none", 3000), ("A-big-ride", 10)):
-        (study / "runs" / run / "checkpoint").mkdir(parents=True)
-        (study / "runs" / run / "metrics.jsonl").write_text('{"update": 0}\n')
-        (study / "runs" / run / "checkpoint" / "state").write_bytes(os.urandom(size))
+        _run(study, run, size)
+    return study
+
+
+def _run(study: Path, run: str, size: int = 10) -> None:
+    (study / "runs" / run / "checkpoint").mkdir(parents=True)
+    (study / "runs" / run / "metrics.jsonl").write_text('{"update": 0}\n')
+    (study / "runs" / run / "checkpoint" / "state").write_bytes(os.urandom(size))
+
+
+def _pack(tmp_path: Path, ckpt: int, limit: int, study: Path | None = None, final: bool = False,
+          path: str | None = None, out_name: str | None = None) -> Path:
+    study = study or _study(tmp_path, f"study{ckpt}")
+    out = tmp_path / (out_name or f"out{ckpt}")
     out.mkdir()
     env = {**os.environ, "STUDY": str(study), "OUT": str(out), "CKPT": str(ckpt), "PACK_LIMIT": str(limit),
-           "NO_WHEELS": "1"}
-    r = subprocess.run(["bash", str(SCRIPT), "__pack"], cwd=tmp_path, env=env, capture_output=True, text=True,
-                       timeout=60)
+           "NO_WHEELS": "1", "PATH": path or os.environ["PATH"]}
+    r = subprocess.run(["bash", str(SCRIPT), "__pack", *(["final"] if final else [])], cwd=tmp_path, env=env,
+                       capture_output=True, text=True, timeout=60)
     assert r.returncode == 0, r.stderr
     return out
 
@@ -52,3 +63,29 @@ def test_pack_keeps_tasks_apart_and_splits_checkpoints_over_the_limit(tmp_path):
     out0 = _pack(tmp_path, ckpt=0, limit=2000)  # without CKPT: metrics only, whatever the size
     assert _names(out0 / "runs_A.tgz") == {"A-ride/metrics.jsonl", "A-none/metrics.jsonl"}
     assert not list(out0.glob("*.ckpt.tgz"))
+
+
+@pytest.mark.skipif(shutil.which("tar") is None or shutil.which("pgrep") is None, reason="needs tar and pgrep")
+def test_final_pack_leaves_out_delivered_tasks_until_their_runs_change(tmp_path):
+    study = _study(tmp_path, "study")
+    _pack(tmp_path, ckpt=0, limit=10**9, study=study, out_name="o1")  # a periodic pack marks nothing
+    assert {p.name for p in _pack(tmp_path, 0, 10**9, study, final=True, out_name="o2").iterdir()} == {
+        "gpu.txt", "logs.tgz", "runs_A.tgz", "runs_A-big.tgz"}
+    # both tasks came back with no run going: the next call brings back only what changed
+    assert {p.name for p in _pack(tmp_path, 0, 10**9, study, out_name="o3").iterdir()} == {"gpu.txt", "logs.tgz"}
+    _run(study, "A-count")  # a queued run of task A started: A comes back again, with all three runs
+    out = _pack(tmp_path, 0, 10**9, study, out_name="o4")
+    assert {p.name for p in out.iterdir()} == {"gpu.txt", "logs.tgz", "runs_A.tgz"}
+    assert _names(out / "runs_A.tgz") == {f"A-{m}/metrics.jsonl" for m in ("ride", "none", "count")}
+
+
+@pytest.mark.skipif(shutil.which("tar") is None, reason="needs tar")
+def test_pack_keeps_an_archive_when_tar_says_a_file_changed(tmp_path):
+    # GNU tar exits 1 when a file grew while it was read (a run appending to metrics.jsonl); the archive is whole
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    (bin_dir / "tar").write_text(f'#!/bin/sh\n{shutil.which("tar")} "$@" || exit $?\nexit 1\n')
+    (bin_dir / "tar").chmod(0o755)
+    out = _pack(tmp_path, ckpt=0, limit=10**9, path=f"{bin_dir}:{os.environ['PATH']}")
+    assert {p.name for p in out.iterdir()} == {"gpu.txt", "logs.tgz", "runs_A.tgz", "runs_A-big.tgz"}
+    assert _names(out / "runs_A.tgz") == {"A-ride/metrics.jsonl", "A-none/metrics.jsonl"}
