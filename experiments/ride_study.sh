@@ -43,8 +43,9 @@ if [ ! -d "$S/src" ]; then
 fi
 export PYTHONPATH=$S/site:$S/src PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_PREALLOCATE=false
 runs() { pgrep -fc "jaxrl_gen.run .*$S/runs/"; }
+training() { pgrep -f "jaxrl_gen.run .*$1( |$)" > /dev/null; }  # a process trains into run directory $1
 unfinished() {  # a run directory with a checkpoint short of its budget, and no process training into it
-  [ -f "$1/checkpoint/meta.json" ] && ! pgrep -f "jaxrl_gen.run .*$1( |$)" > /dev/null && python3 -c "
+  [ -f "$1/checkpoint/meta.json" ] && ! training "$1" && python3 -c "
 import sys; from jaxrl_gen.rundir import RunDir; sys.exit(RunDir(sys.argv[1]).finished())" "$1"
 }
 start() {  # start() WHAT DIR ARG...: when a slot is free, train into DIR with jaxrl_gen.run ARG..., detached
@@ -81,9 +82,8 @@ tgz() {  # tgz NAME TAR-ARGS...: $OUT/NAME, written aside, then renamed; tar's s
   local name=$1; shift
   tar czf "$OUT/.$name" "$@" 2> /dev/null; [ $? -le 1 ] && mv "$OUT/.$name" "$OUT/$name"
 }
-pack() {  # pack [final]: what the runs have written so far, into $OUT
-  # a call brings back at most 8 files, so a task is left out once a call's final pack has brought it back with
-  # none of its runs going, until its set of runs changes (its marker holds that set; PACK_ALL=1 packs every task)
+pack() {  # pack [final]: what the runs have written so far, into $OUT; a task's .delivered_ marker holds the set
+  # of runs a final pack brought back with none of them going, and the task is left out while that set is unchanged
   cp "$S/gpu.txt" "$OUT/"
   for d in "$S"/runs/*/; do
     n=$(basename "$d"); [ "$n" = logs ] && continue; echo "${n%-*}"
@@ -92,7 +92,7 @@ pack() {  # pack [final]: what the runs have written so far, into $OUT
     done_mark=$S/.delivered_$task
     [ "${PACK_ALL:-0}" != 1 ] && [ -f "$done_mark" ] && [ "$(cat "$done_mark")" = "$dirs" ] && continue
     going=0
-    for d in $dirs; do pgrep -f "jaxrl_gen.run .*$S/runs/$d( |$)" > /dev/null && going=1; done
+    for d in $dirs; do training "$S/runs/$d" && going=1; done
     # with CKPT=1, a task whose tarball with checkpoints came to over what a file may bring back is split from then
     # on (the marker stays in $S, so later packs compress its checkpoints once): the metrics alone, and each run's
     # checkpoint in a tarball of its own (named runs_*.tgz too, so a later lease unpacks it over the run's directory)
