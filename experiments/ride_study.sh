@@ -38,7 +38,7 @@ if [ ! -d "$S/src" ]; then
   (nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader 2>/dev/null || echo "no GPU") > "$S/gpu.txt"
   setsid nohup bash -c "while sleep 20; do
       echo \"\$(date +%T) gpu \$(nvidia-smi --query-gpu=utilization.gpu,memory.used --format=csv,noheader 2>/dev/null)\"
-      for d in $S/runs/*/; do [ -f \$d/metrics.jsonl ] && echo \"  \$(basename \$d) \$(tail -c 4000 \$d/metrics.jsonl | grep -o '\"env_steps\": [0-9]*' | tail -1)\"; done
+      for m in $S/runs/*/metrics.jsonl $S/runs/*/part-*/metrics.jsonl; do [ -f \$m ] && r=\${m%/metrics.jsonl} && echo \"  \${r#$S/runs/} \$(tail -c 4000 \$m | grep -o '\"env_steps\": [0-9]*' | tail -1)\"; done
     done" >> "$S/progress.log" 2>&1 < /dev/null &
 fi
 export PYTHONPATH=$S/site:$S/src PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_PREALLOCATE=false

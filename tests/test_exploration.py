@@ -291,6 +291,22 @@ def test_ride_on_the_impala_learner_trains_its_models_only_by_their_loss(ride_im
     assert not changed(state.intr["ride"]["params"], s0.intr["ride"]["params"])
 
 
+def test_ride_at_int_coef_zero_learns_exactly_as_no_bonus(ride_impala):
+    """The control that shares RIDE's program (``--sweep int_coef=0.1,0``) is the no-bonus run: same keys, same
+    policy updates, with RIDE's models trained beside it and their reward multiplied by 0."""
+    tr, hp, state = ride_impala
+    s_ride, _, _ = tr.chunk(state, hp.replace(int_coef=jnp.zeros_like(hp.int_coef)), jnp.int32(0))
+    tr_none, hp_none, state_none = _chunk(tr.cfg.replace(bonus="none"))
+    s_none, _, _ = tr_none.chunk(state_none, hp_none, jnp.int32(0))
+    leaves = jax.tree_util.tree_leaves
+    assert len(leaves(state.params)) == len(leaves(state_none.params))
+    for a, b in zip(leaves(state.params), leaves(state_none.params)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    for a, b in zip(leaves(s_ride.params), leaves(s_none.params)):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-6, atol=1e-7)
+    assert any(bool(jnp.any(a != b)) for a, b in zip(leaves(state.params), leaves(s_ride.params)))
+
+
 def test_ablations_change_exactly_what_they_name():
     base = config_for("impala", X.METHODS["no_episodic_counts"]).to_dict()
     ablated = config_for("impala", X.METHODS["no_entropy_no_episodic_counts"]).to_dict()

@@ -89,3 +89,39 @@ def test_pack_keeps_an_archive_when_tar_says_a_file_changed(tmp_path):
     out = _pack(tmp_path, ckpt=0, limit=10**9, path=f"{bin_dir}:{os.environ['PATH']}")
     assert {p.name for p in out.iterdir()} == {"gpu.txt", "logs.tgz", "runs_A.tgz", "runs_A-big.tgz"}
     assert _names(out / "runs_A.tgz") == {"A-ride/metrics.jsonl", "A-none/metrics.jsonl"}
+
+
+ASIDE = SCRIPT.with_name("results_aside.sh")
+
+
+def _git(repo: Path, *args: str) -> str:
+    return subprocess.run(["git", "-C", str(repo), *args], check=True, capture_output=True, text=True).stdout
+
+
+@pytest.mark.skipif(shutil.which("git") is None, reason="needs git")
+def test_results_aside_moves_committed_results_out_and_back(tmp_path):
+    repo = tmp_path / "repo"
+    (repo / "experiments" / "results" / "run").mkdir(parents=True)
+    (repo / "experiments" / "results" / "run" / "metrics.jsonl").write_text('{"update": 0}\n')
+    (repo / "src.py").write_text("x = 1\n")
+    _git(repo, "init", "-q")
+    _git(repo, "add", ".")
+    _git(repo, "-c", "user.name=t", "-c", "user.email=t@t", "commit", "-qm", "init")
+    aside = tmp_path / "aside"
+    env = {**os.environ, "ASIDE": str(aside)}
+    sh = lambda verb: subprocess.run(["bash", str(ASIDE), verb], cwd=repo, env=env, capture_output=True, text=True)
+    # uncommitted results are not moved
+    (repo / "experiments" / "results" / "new.md").write_text("new\n")
+    r = sh("hide")
+    assert r.returncode == 1 and "uncommitted" in r.stderr and (repo / "experiments" / "results").is_dir()
+    (repo / "experiments" / "results" / "new.md").unlink()
+    assert sh("hide").returncode == 0
+    assert not (repo / "experiments" / "results").exists() and (aside / "run" / "metrics.jsonl").exists()
+    assert sh("restore").returncode == 0
+    assert (repo / "experiments" / "results" / "run" / "metrics.jsonl").exists() and not aside.exists()
+    assert _git(repo, "status", "--porcelain") == ""
+    # an aside copy lost with the session: restore checks the committed results out again
+    assert sh("hide").returncode == 0
+    shutil.rmtree(aside)
+    assert sh("restore").returncode == 0 and _git(repo, "status", "--porcelain") == ""
+    assert sh("bogus").returncode == 2

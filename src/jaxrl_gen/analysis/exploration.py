@@ -840,6 +840,14 @@ def _resolve_metrics(keys: Sequence[str], run_dir: Path) -> list[str]:
     return [f"{bonus}/{k[len('bonus/'):]}" if k.startswith("bonus/") else k for k in keys]
 
 
+def _short(values: np.ndarray) -> list:
+    """``values`` as a list with floats to 6 significant digits: the curves are means of float32 metrics, and the
+    digits beyond made ``curves.json`` files 3x larger (results folders travel to the GPU machine, 64 MiB at most)."""
+    if not np.issubdtype(np.asarray(values).dtype, np.floating):
+        return np.asarray(values).tolist()
+    return [float(f"{v:.6g}") for v in np.asarray(values).tolist()]
+
+
 def _settings(rows: list[dict[str, Any]]) -> dict[int, dict[str, Any]]:
     """``{setting: its swept values}`` of a directory's rows, in setting order (``{0: {}}`` for a plain run)."""
     out: dict[int, dict[str, Any]] = {}
@@ -989,7 +997,7 @@ def learning_curves(run_dirs: Sequence[str | Path], out: str | Path, metric: str
     path = out / "curves.png"
     fig.savefig(path, dpi=110)
     plt.close(fig)
-    tolist = lambda panel: {str(g): {k: v.tolist() for k, v in cur.items()} for g, cur in (panel or {}).items()}
+    tolist = lambda panel: {str(g): {k: _short(v) for k, v in cur.items()} for g, cur in (panel or {}).items()}
     data = [{**{k: s[k] for k in ("dir", "label", "bonus", "algo", "env")}, "metric": tolist(s["metric"]),
              "distinct_states": tolist(s.get("distinct"))} for s in series]
     if threshold is not None:
@@ -997,7 +1005,7 @@ def learning_curves(run_dirs: Sequence[str | Path], out: str | Path, metric: str
             d["frames_to"] = {str(g): t for g, t in s["frames_to"].items()}
     (out / "curves.json").write_text(json.dumps({"metric": metric, "smooth": smooth, "episodes": episodes,
                                                  "threshold": threshold,
-                                                 "runs": data}, indent=2))
+                                                 "runs": data}, separators=(",", ":")))
     res = {"path": str(path), "json": str(out / "curves.json"), "series": series}
     if threshold is not None:
         res["table"] = str(out / "frames_to.md")
