@@ -147,18 +147,75 @@ class Recurrent(nn.Module):
     layers: int = 1
 
     @nn.compact
-    def __call__(self, carry, x, reset):
+    def __call__(self, carry, x, reset, sequence: bool = False):
+        """One step (``x``: ``[n, d]``, ``reset``: ``[n]``), or with ``sequence`` (LSTM only) a ``[T, n, d]`` unroll
+        done layer by layer: each layer's input projection runs once on all ``T * n`` inputs (one large matmul,
+        and one weight gradient), and only the recurrent projection is scanned over time. Same parameters and,
+        up to float rounding, the same outputs as the one-step call scanned over time."""
+        if self.layers > 1 and (not isinstance(carry, tuple) or len(carry) != self.layers):
+            raise ValueError(f"a {self.layers}-layer recurrent core needs a tuple of {self.layers} layer carries")
+        if sequence:
+            if self.cell != "lstm":
+                raise ValueError("Recurrent(sequence=True) is the LSTM's; scan the one-step call for a GRU")
+            new = []
+            for i, layer_carry in enumerate(carry if self.layers > 1 else (carry,)):
+                w_in, w_rec, bias = _LSTMParams(self.size, name=f"OptimizedLSTMCell_{i}")(x.shape[-1])
+                layer_carry, x = _lstm_scan(layer_carry, x @ w_in, reset, w_rec, bias)
+                new.append(layer_carry)
+            return (tuple(new) if self.layers > 1 else new[0]), x
         carry = jax.tree_util.tree_map(lambda c: jnp.where(reset[:, None], 0.0, c), carry)
         cls = nn.OptimizedLSTMCell if self.cell == "lstm" else nn.GRUCell
         if self.layers == 1:
             return cls(self.size)(carry, x)
-        if not isinstance(carry, tuple) or len(carry) != self.layers:
-            raise ValueError(f"a {self.layers}-layer recurrent core needs a tuple of {self.layers} layer carries")
         new = []
         for c in carry:
             c, x = cls(self.size)(c, x)
             new.append(c)
         return tuple(new), x
+
+
+class _Kernel(nn.Module):
+    """A kernel (and bias) named and initialised as in ``flax.linen.Dense``: the parameters of one LSTM gate."""
+
+    features: int
+    use_bias: bool
+    kernel_init: Callable
+
+    @nn.compact
+    def __call__(self, in_features: int) -> tuple[jax.Array, jax.Array | None]:
+        kernel = self.param("kernel", self.kernel_init, (in_features, self.features), jnp.float32)
+        bias = self.param("bias", nn.initializers.zeros_init(), (self.features,), jnp.float32) if self.use_bias else None
+        return kernel, bias
+
+
+class _LSTMParams(nn.Module):
+    """The parameters of one ``nn.OptimizedLSTMCell`` (same names, shapes and initialisers), fused as that cell
+    fuses them: input kernel ``[d, 4H]``, recurrent kernel ``[H, 4H]`` and bias ``[4H]``, gates in order i, f, g, o."""
+
+    features: int
+
+    @nn.compact
+    def __call__(self, in_features: int) -> tuple[jax.Array, jax.Array, jax.Array]:
+        cell = nn.OptimizedLSTMCell
+        w_in = [_Kernel(self.features, False, cell.kernel_init, name=f"i{g}")(in_features)[0] for g in "ifgo"]
+        rec = [_Kernel(self.features, True, cell.recurrent_kernel_init, name=f"h{g}")(self.features) for g in "ifgo"]
+        return (jnp.concatenate(w_in, -1), jnp.concatenate([k for k, _ in rec], -1),
+                jnp.concatenate([b for _, b in rec], -1))
+
+
+def _lstm_scan(carry, x_proj, reset, w_rec, bias):
+    """One LSTM layer over ``T`` steps from its input projection ``x_proj`` (``[T, n, 4H]``); its carry is zeroed
+    at the steps where ``reset`` (``[T, n]``) is true. The cell's arithmetic, in the same order."""
+
+    def step(c_h, inp):
+        xp, r = inp
+        c, h = (jnp.where(r[:, None], 0.0, v) for v in c_h)
+        i, f, g, o = jnp.split(h @ w_rec + bias + xp, 4, axis=-1)
+        c = nn.sigmoid(f) * c + nn.sigmoid(i) * jnp.tanh(g)
+        h = nn.sigmoid(o) * jnp.tanh(c)
+        return (c, h), h
+
+    return jax.lax.scan(step, carry, (x_proj, reset))
 
 
 def zero_carry(cell: str, batch: int, size: int, layers: int = 1) -> Any:
@@ -201,14 +258,16 @@ class Body(nn.Module):
     def __call__(self, carry, obs, reset, sequence: bool = False):
         """One step (``obs``: ``[n, ...]``), or with ``sequence`` a whole ``[T, n, ...]`` unroll: the
         torso and heads then run once on all ``T * n`` observations and only the recurrent core is
-        scanned over time, so a long unroll is not ``T`` sequential torso calls. Both paths share
-        the same parameters."""
+        scanned over time (for an LSTM, only its recurrent projection: see :class:`Recurrent`), so a
+        long unroll is not ``T`` sequential torso calls. Both paths share the same parameters."""
         if sequence:
             h = self.torso(obs.reshape((-1,) + obs.shape[2:]))
             h = h.reshape(obs.shape[:2] + h.shape[1:])
         else:
             h = self.torso(obs)
-        if self.cell != "none":
+        if self.cell == "lstm":
+            carry, h = Recurrent(self.cell, self.rnn_size, self.rnn_layers, name="Recurrent_0")(carry, h, reset, sequence)
+        elif self.cell != "none":
             scanned = nn.scan(Recurrent, variable_broadcast="params", split_rngs={"params": False})
             core = scanned if sequence else Recurrent
             carry, h = core(self.cell, self.rnn_size, self.rnn_layers, name="Recurrent_0")(carry, h, reset)
