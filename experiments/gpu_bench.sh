@@ -26,6 +26,8 @@ for spec in "$@"; do
     minigrid) args="--suites minigrid --batch-sizes 1 64 1024 4096 16384 --num-steps 100" ;;
     explore) args="--suites explore --explore-configs experiments/ride/MultiRoom-N12-S10.toml --explore-num-envs 32 256 --train-updates 3" ;;
     ppoexplore) args="--suites explore --explore-configs experiments/ride/ppo-MultiRoom-N12-S10.toml --explore-num-envs 256 --num-seeds 3 --train-updates 3" ;;
+    candexplore) args="--suites explore --explore-configs experiments/ride/ppo-MultiRoom-N12-S10-totalnorm.toml --explore-num-envs 256 --num-seeds 3 --train-updates 3" ;;
+    impala32) args="--suites explore --explore-configs experiments/ride/MultiRoom-N12-S10.toml --explore-num-envs 32 --num-seeds 1 --train-updates 5" ;;
     *) echo "unknown suite $suite"; continue ;;
   esac
   timeout "$limit" python3 -m jaxrl_gen.bench $args --json "$OUT/bench_$suite.json" 2>&1 | grep -v "warp" | tee "$OUT/bench_$suite.log"
