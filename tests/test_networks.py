@@ -209,3 +209,16 @@ def test_strided_conv_is_flax_conv_with_the_same_params(hw):
     loss = lambda m: (lambda p: jnp.sin(m.apply(p, x)).sum())
     for a, b in zip(leaves(jax.grad(loss(ours))(params)), leaves(jax.grad(loss(ref))(params))):
         np.testing.assert_allclose(a, b, rtol=1e-4, atol=1e-4)
+
+
+@pytest.mark.parametrize("layers", [1, 2])
+def test_lstm_unroll_declares_the_cells_parameters(layers):
+    """The unroll (``sequence=True``) reads the cells' parameters by name; initialised through it, the core
+    gets the very tree, and values, that the one-step call makes."""
+    rec = Recurrent("lstm", 8, layers)
+    carry = zero_carry("lstm", 2, 8, layers)
+    step = rec.init(jax.random.PRNGKey(0), carry, jnp.ones((2, 5)), jnp.zeros(2, bool))
+    unroll = rec.init(jax.random.PRNGKey(0), carry, jnp.ones((3, 2, 5)), jnp.zeros((3, 2), bool), True)
+    assert jax.tree_util.tree_structure(step) == jax.tree_util.tree_structure(unroll)
+    for a, b in zip(leaves(step), leaves(unroll)):
+        np.testing.assert_array_equal(a, b)
