@@ -180,11 +180,12 @@ class _Kernel(nn.Module):
     features: int
     use_bias: bool
     kernel_init: Callable
+    bias_init: Callable = nn.OptimizedLSTMCell.bias_init
 
     @nn.compact
     def __call__(self, in_features: int) -> tuple[jax.Array, jax.Array | None]:
         kernel = self.param("kernel", self.kernel_init, (in_features, self.features), jnp.float32)
-        bias = self.param("bias", nn.initializers.zeros_init(), (self.features,), jnp.float32) if self.use_bias else None
+        bias = self.param("bias", self.bias_init, (self.features,), jnp.float32) if self.use_bias else None
         return kernel, bias
 
 
