@@ -318,6 +318,14 @@ def test_summary_of_a_sweep_directory_has_one_row_per_setting(tmp_path, capsys):
     table = (tmp_path / "c" / "frames_to.md").read_text()
     assert "| none (impala) [lr=0.0001] | None | 0/1 | never |" in table
     assert "| none (impala) [lr=0.002] | None | 1/1 | 100 |" in table
+    # the sweep's own folder (sweep.json beside its parts) stands for its parts, under the sweep's name
+    (tmp_path / "sweep.json").write_text("{}")
+    assert A.main(["summary", str(tmp_path)]) == 0
+    _, _, a, b = capsys.readouterr().out.splitlines()
+    assert a.startswith(f"| {tmp_path.name} [lr=0.0001] | 0.00M | 0 / 4 |")
+    assert b.startswith(f"| {tmp_path.name} [lr=0.002] | 0.00M | 2 / 4 |")
+    A.learning_curves([tmp_path], tmp_path / "c2", threshold=0.4)
+    assert "| none (impala) [lr=0.002] | None | 1/1 | 100 |" in (tmp_path / "c2" / "frames_to.md").read_text()
 
 
 def test_read_metrics_falls_back_to_the_gzipped_results_copy_but_a_live_run_dir_does_not(tmp_path):

@@ -62,7 +62,8 @@ What sparse-reward runs did, as one markdown table::
 prints per directory the frames per seed, goal reaches over all training episodes (in ``--windows``
 equal spans of frames, or of the first ``--frames`` per seed, and per seed), distinct states per episode early / midway / late, and each
 seed's last evaluation success (:func:`run_summary`), one row per setting of a sweep directory. Directories named ``curves`` or ``summary``
-must be passed as ``./curves``, ``./summary``.
+must be passed as ``./curves``, ``./summary``. For ``curves`` and ``summary`` a sweep's folder (``sweep.json`` and its
+``part-*/``) stands for its parts, labelled with the sweep's name.
 
 :func:`analyse` and :func:`learning_curves` are the same as functions; ``analyse`` returns the
 recorded arrays (``[T, E]`` per step, ``[E]`` per episode) with the tables.
@@ -663,6 +664,25 @@ def _metrics(path: Path) -> list[dict[str, Any]]:
     return read_metrics(path)
 
 
+def _expand_sweeps(run_dirs: Sequence[str | Path]) -> list[Path]:
+    """Run directories, with a sweep's folder (``sweep.json`` beside its ``part-*/`` programs, as ``jaxrl_gen.run
+    --sweep`` writes it) standing for its parts."""
+    out = []
+    for d in map(Path, run_dirs):
+        parts = sorted(p for p in d.glob("part-*") if p.is_dir()) if (d / "sweep.json").exists() else []
+        out.extend(parts or [d])
+    return out
+
+
+def _dir_name(d: Path) -> str:
+    """A run directory's default label: its name, or for a sweep's part the sweep's (``SWEEP/part-001`` where the
+    sweep has several parts)."""
+    if not (d.name.startswith("part-") and (d.parent / "sweep.json").exists()):
+        return d.name
+    several = len([p for p in d.parent.glob("part-*") if p.is_dir()]) > 1
+    return f"{d.parent.name}/{d.name}" if several else d.parent.name
+
+
 def _num(v: Any) -> float | None:
     """``v`` as a float, or None where it was not logged (None or NaN)."""
     return None if v is None or (isinstance(v, float) and math.isnan(v)) else float(v)
@@ -875,6 +895,7 @@ def summary_markdown(run_dirs: Sequence[str | Path], labels: Sequence[str] | Non
     per setting, labelled with its swept values, where a directory holds a sweep), with
     one more column per key of ``metrics``: its :func:`sixth_means` (``bonus/...`` names the run's
     own bonus metric; a key that no run logged is an error that lists the logged keys)."""
+    run_dirs = _expand_sweeps(run_dirs)
     if labels is not None and len(labels) != len(run_dirs):
         raise ValueError(f"{len(labels)} labels for {len(run_dirs)} run directories")
     head = "".join(f" {k}, sixths 1 / 4 / 6 |" for k in metrics)
@@ -889,7 +910,7 @@ def summary_markdown(run_dirs: Sequence[str | Path], labels: Sequence[str] | Non
         keys = _resolve_metrics(metrics, d)
         logged |= {k for r in rows[:50] for k in r}
         settings = _settings(rows)
-        base = labels[i] if labels else d.name
+        base = labels[i] if labels else _dir_name(d)
         for g, params in settings.items():
             s = run_summary(rows, windows, frames, g)
             lab = _params_label(base, params) if len(settings) > 1 else base
@@ -944,6 +965,7 @@ def learning_curves(run_dirs: Sequence[str | Path], out: str | Path, metric: str
     """Plot ``metric`` (and ``<bonus>/distinct_states`` where logged) of several run directories;
     see the module docstring. With ``threshold``, also write ``frames_to.md``: frames per seed until
     the metric first reaches it. Returns ``{"path", "json", "series"}`` (and ``"table"``)."""
+    run_dirs = _expand_sweeps(run_dirs)
     if labels is not None and len(labels) != len(run_dirs):
         raise ValueError(f"--labels: {len(labels)} labels for {len(run_dirs)} run directories")
     series = []
