@@ -23,6 +23,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 from flax import struct
+from flax.linen.recurrent import DenseParams
 
 from jaxrl_gen.envs.spaces import Box, Discrete
 
@@ -159,7 +160,7 @@ class Recurrent(nn.Module):
                 raise ValueError("Recurrent(sequence=True) is the LSTM's; scan the one-step call for a GRU")
             new = []
             for i, layer_carry in enumerate(carry if self.layers > 1 else (carry,)):
-                w_in, w_rec, bias = _LSTMParams(self.size, name=f"OptimizedLSTMCell_{i}")(x.shape[-1])
+                w_in, w_rec, bias = _LSTMParams(self.size, name=f"OptimizedLSTMCell_{i}")(x, layer_carry[1])
                 layer_carry, x = _lstm_scan(layer_carry, x @ w_in, reset, w_rec, bias)
                 new.append(layer_carry)
             return (tuple(new) if self.layers > 1 else new[0]), x
@@ -174,32 +175,20 @@ class Recurrent(nn.Module):
         return tuple(new), x
 
 
-class _Kernel(nn.Module):
-    """A kernel (and bias) named and initialised as in ``flax.linen.Dense``: the parameters of one LSTM gate."""
-
-    features: int
-    use_bias: bool
-    kernel_init: Callable
-    bias_init: Callable = nn.OptimizedLSTMCell.bias_init
-
-    @nn.compact
-    def __call__(self, in_features: int) -> tuple[jax.Array, jax.Array | None]:
-        kernel = self.param("kernel", self.kernel_init, (in_features, self.features), jnp.float32)
-        bias = self.param("bias", self.bias_init, (self.features,), jnp.float32) if self.use_bias else None
-        return kernel, bias
-
-
 class _LSTMParams(nn.Module):
-    """The parameters of one ``nn.OptimizedLSTMCell`` (same names, shapes and initialisers), fused as that cell
-    fuses them: input kernel ``[d, 4H]``, recurrent kernel ``[H, 4H]`` and bias ``[4H]``, gates in order i, f, g, o."""
+    """The parameters of one ``nn.OptimizedLSTMCell``, made as that cell makes them (flax's ``DenseParams``, with the
+    cell's names and initialisers), fused as it fuses them: input kernel ``[d, 4H]``, recurrent kernel ``[H, 4H]``
+    and bias ``[4H]``, gates in order i, f, g, o. ``x`` and ``h`` only give the widths."""
 
     features: int
 
     @nn.compact
-    def __call__(self, in_features: int) -> tuple[jax.Array, jax.Array, jax.Array]:
+    def __call__(self, x: jax.Array, h: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
         cell = nn.OptimizedLSTMCell
-        w_in = [_Kernel(self.features, False, cell.kernel_init, name=f"i{g}")(in_features)[0] for g in "ifgo"]
-        rec = [_Kernel(self.features, True, cell.recurrent_kernel_init, name=f"h{g}")(self.features) for g in "ifgo"]
+        w_in = [DenseParams(self.features, use_bias=False, kernel_init=cell.kernel_init, bias_init=cell.bias_init,
+                            name=f"i{g}")(x)[0] for g in "ifgo"]
+        rec = [DenseParams(self.features, use_bias=True, kernel_init=cell.recurrent_kernel_init,
+                           bias_init=cell.bias_init, name=f"h{g}")(h) for g in "ifgo"]
         return (jnp.concatenate(w_in, -1), jnp.concatenate([k for k, _ in rec], -1),
                 jnp.concatenate([b for _, b in rec], -1))
 
