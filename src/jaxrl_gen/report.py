@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from jaxrl_gen.plots import curves
-from jaxrl_gen.rundir import read_metrics
+from jaxrl_gen.rundir import read_metrics, sweep_parts
 
 METRICS = ("eval_test/return", "eval_train/return", "train/episode_return", "eval_test/success", "eval_train/success")
 
@@ -37,7 +37,7 @@ def load(dirs: list[Path]) -> list[dict[str, Any]]:
     for d in dirs:
         if (d / "sweep.json").exists():
             meta = json.loads((d / "sweep.json").read_text())
-            parts = sorted(p for p in d.glob("part-*") if p.is_dir())
+            parts = sweep_parts(d)
             settings = meta["settings"]
         elif (d / "config.json").exists():
             parts, settings = [d], None

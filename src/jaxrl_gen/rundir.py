@@ -62,6 +62,15 @@ def _atomic_write(path: Path, data: bytes) -> None:
     os.replace(tmp, path)
 
 
+def sweep_parts(path: str | Path) -> list[Path]:
+    """The program folders (``part-NNN/``, each a run directory) of a sweep folder, in order: what
+    :func:`jaxrl_gen.sweep.run_sweep` writes beside its ``sweep.json``. ``[]`` where ``path`` is no sweep folder."""
+    path = Path(path)
+    if not (path / "sweep.json").exists():
+        return []
+    return sorted(p for p in path.glob("part-*") if p.is_dir())
+
+
 def read_metrics(run_dir: str | Path) -> list[dict[str, Any]]:
     """The rows of ``run_dir/metrics.jsonl``, or of ``metrics.jsonl.gz`` where only that is there (how
     ``experiments/results/`` keeps finished runs); ``[]`` if there is neither. Creates nothing."""

@@ -664,23 +664,19 @@ def _metrics(path: Path) -> list[dict[str, Any]]:
     return read_metrics(path)
 
 
-def _expand_sweeps(run_dirs: Sequence[str | Path]) -> list[Path]:
-    """Run directories, with a sweep's folder (``sweep.json`` beside its ``part-*/`` programs, as ``jaxrl_gen.run
-    --sweep`` writes it) standing for its parts."""
+def _expand_sweeps(run_dirs: Sequence[str | Path]) -> list[tuple[Path, str]]:
+    """``(run directory, default label)`` per run directory, with a sweep's folder (``sweep.json`` beside its
+    ``part-*/`` programs) standing for its parts: labelled with the sweep's name, ``SWEEP/part-001`` where it has
+    several."""
+    from jaxrl_gen.rundir import sweep_parts
+
     out = []
     for d in map(Path, run_dirs):
-        parts = sorted(p for p in d.glob("part-*") if p.is_dir()) if (d / "sweep.json").exists() else []
-        out.extend(parts or [d])
+        parts = sweep_parts(d)
+        if not parts:
+            out.append((d, d.name))
+        out.extend((p, f"{d.name}/{p.name}" if len(parts) > 1 else d.name) for p in parts)
     return out
-
-
-def _dir_name(d: Path) -> str:
-    """A run directory's default label: its name, or for a sweep's part the sweep's (``SWEEP/part-001`` where the
-    sweep has several parts)."""
-    if not (d.name.startswith("part-") and (d.parent / "sweep.json").exists()):
-        return d.name
-    several = len([p for p in d.parent.glob("part-*") if p.is_dir()]) > 1
-    return f"{d.parent.name}/{d.name}" if several else d.parent.name
 
 
 def _num(v: Any) -> float | None:
@@ -895,22 +891,21 @@ def summary_markdown(run_dirs: Sequence[str | Path], labels: Sequence[str] | Non
     per setting, labelled with its swept values, where a directory holds a sweep), with
     one more column per key of ``metrics``: its :func:`sixth_means` (``bonus/...`` names the run's
     own bonus metric; a key that no run logged is an error that lists the logged keys)."""
-    run_dirs = _expand_sweeps(run_dirs)
-    if labels is not None and len(labels) != len(run_dirs):
-        raise ValueError(f"{len(labels)} labels for {len(run_dirs)} run directories")
+    dirs = _expand_sweeps(run_dirs)
+    if labels is not None and len(labels) != len(dirs):
+        raise ValueError(f"{len(labels)} labels for {len(dirs)} run directories")
     head = "".join(f" {k}, sixths 1 / 4 / 6 |" for k in metrics)
     lines = ["| run | frames per seed | successes / training episodes (all seeds) | successes per "
              f"1/{windows} of the frames | per seed | distinct states per episode, sixths 1 / 4 / 6 "
              "(episode-weighted) | last eval success, train / held-out levels (per seed) |" + head,
              "|---|---:|---|---|---|---|---|" + "---|" * len(metrics)]
     found, logged = {k: False for k in metrics}, set()
-    for i, d in enumerate(run_dirs):
-        d = Path(d)
+    for i, (d, name) in enumerate(dirs):
         rows = _metrics(d)
         keys = _resolve_metrics(metrics, d)
         logged |= {k for r in rows[:50] for k in r}
         settings = _settings(rows)
-        base = labels[i] if labels else _dir_name(d)
+        base = labels[i] if labels else name
         for g, params in settings.items():
             s = run_summary(rows, windows, frames, g)
             lab = _params_label(base, params) if len(settings) > 1 else base
@@ -965,7 +960,7 @@ def learning_curves(run_dirs: Sequence[str | Path], out: str | Path, metric: str
     """Plot ``metric`` (and ``<bonus>/distinct_states`` where logged) of several run directories;
     see the module docstring. With ``threshold``, also write ``frames_to.md``: frames per seed until
     the metric first reaches it. Returns ``{"path", "json", "series"}`` (and ``"table"``)."""
-    run_dirs = _expand_sweeps(run_dirs)
+    run_dirs = [d for d, _ in _expand_sweeps(run_dirs)]
     if labels is not None and len(labels) != len(run_dirs):
         raise ValueError(f"--labels: {len(labels)} labels for {len(run_dirs)} run directories")
     series = []
