@@ -323,3 +323,52 @@ def test_unknown_bonus_is_rejected_before_compiling():
 
     with pytest.raises(ConfigError, match="ride"):
         validate(_tiny("curiosity"))
+
+
+def _multi(bonus: str, runs: list[dict]):
+    """One program of ``bonus`` (several joined by '+'), its runs on the same key with the given traced values."""
+    cfg = _tiny(bonus, coefs={"int_lr": 1e-3, "bonus_pick": 0.0, "int_coef_icm": 1.0} if "icm" in bonus else
+                {"int_lr": 1e-3, "bonus_pick": 0.0})
+    tr, n = Trainer(cfg), len(runs)
+    hp = batch_hparams(cfg, n)
+    col = lambda k, d: jnp.array([r.get(k, d) for r in runs], jnp.float32)
+    coefs = {**hp.coefs, "bonus_pick": col("pick", 0.0)}
+    if "int_coef_icm" in hp.coefs:
+        coefs["int_coef_icm"] = col("int_coef_icm", 1.0)
+    hp = hp.replace(int_coef=col("int_coef", 0.5), coefs=coefs)
+    state = tr.init(jnp.repeat(run_keys(cfg, 1), n, axis=0), hp)
+    s, metrics, _ = tr.chunk(state, hp, jnp.int32(0))
+    return s, metrics
+
+
+def test_several_bonuses_in_one_program_each_run_learns_from_its_pick():
+    """``bonus = "ride+icm"``: run i learns from bonus ``coefs.bonus_pick`` only, scaled by int_coef x
+    ``coefs.int_coef_NAME``; the other module's reward never reaches its policy."""
+    runs = [{"pick": 0}, {"pick": 1}, {"pick": 1, "int_coef": 0.25, "int_coef_icm": 2.0}, {"pick": 0, "int_coef_icm": 7.0}]
+    s, m = _multi("ride+icm", runs)
+    s_rnd, m_rnd = _multi("ride+rnd", [{"pick": 0}])
+    leaves = jax.tree_util.tree_leaves
+    run = lambda tree, i: [np.asarray(x[i]) for x in leaves(tree)]
+    same = lambda a, b: all(np.allclose(x, y, rtol=1e-5, atol=1e-6) for x, y in zip(a, b))
+    # picking RIDE: the same policy whatever sits beside it (ICM here, RND there) and whatever ICM's scale
+    assert same(run(s.params, 0), run(s_rnd.params, 0)) and same(run(s.params, 0), run(s.params, 3))
+    np.testing.assert_allclose(np.asarray(m["ride/reward"])[:, 0], np.asarray(m_rnd["ride/reward"])[:, 0], rtol=1e-5)
+    # picking ICM: another policy; int_coef 0.25 x int_coef_icm 2 learns as 0.5 x 1
+    assert not same(run(s.params, 0), run(s.params, 1))
+    assert same(run(s.params, 1), run(s.params, 2))
+    # both modules train their models in every run
+    for name in ("ride", "icm"):
+        assert np.all(np.isfinite(np.asarray(m[f"{name}/forward_loss"])))
+
+
+@pytest.mark.parametrize("bonus, coefs, match", [
+    ("ride+ride", {}, "distinct"), ("none+ride", {}, "joined by"), ("ride+curiosity", {}, "rnd"),
+    ("ride+icm", {"bonus_pick": 2.0}, "0 = ride, 1 = icm"), ("ride", {"bonus_pick": 0.5}, "0 = ride"),
+    ("ride+icm", {"int_coef_rnd": 1.0}, "int_coef_ride, int_coef_icm"),
+])
+def test_bad_bonus_lists_and_picks_are_rejected_before_compiling(bonus, coefs, match):
+    from jaxrl_gen.algos.registry import validate
+    from jaxrl_gen.config import ConfigError
+
+    with pytest.raises(ConfigError, match=match):
+        validate(_tiny(bonus, coefs=coefs))

@@ -23,6 +23,12 @@ from flax import struct
 BONUSES = ("none", "ride", "count", "rnd", "icm", "only_episodic_counts", "no_episodic_counts")
 
 
+def bonus_parts(bonus: str) -> tuple[str, ...]:
+    """The bonuses of a ``bonus`` option: ``"ride+icm"`` -> ``("ride", "icm")`` (several run in one program,
+    the traced ``coefs.bonus_pick`` choosing whose reward each run learns from); ``"none"`` -> ``()``."""
+    return () if bonus == "none" else tuple(bonus.split("+"))
+
+
 class ConfigError(ValueError):
     """Bad user input; the CLI prints it and exits with code 2 before anything compiles."""
 
@@ -111,7 +117,9 @@ class Config:
     int_coef: float = _f(0.0, "intrinsic reward coefficient", traced=True)
     coefs: dict = _f({}, "algorithm-specific traced coefficients, e.g. {aug_coef = 0.1}")
     # exploration (static; see jaxrl_gen.algos.exploration)
-    bonus: str = _f("none", "exploration bonus (intrinsic reward, scaled by int_coef)", choices=BONUSES)
+    bonus: str = _f("none", "exploration bonus (intrinsic reward, scaled by int_coef); several joined by '+' "
+                    "(e.g. ride+icm) share one program, coefs.bonus_pick (0, 1, ...) choosing each run's "
+                    "and coefs.int_coef_NAME scaling it", choices=BONUSES)
     count_table_bits: int = _f(22, "log2 buckets of the training-lifetime state-count table (bonus=count)")
     # evaluation and logging (static)
     num_eval_envs: int = _f(64, "environments per evaluation (train levels and held-out levels)")

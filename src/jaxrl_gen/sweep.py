@@ -223,7 +223,8 @@ def group(base: Config, settings: list[dict[str, Any]]) -> list[Group]:
             cfg = cfg.replace(**static)
             groups[tag] = Group(cfg, [], static)
         traced = {k: v for k, v in s.items() if k in TRACED}
-        validate(groups[tag].cfg.replace(**traced))
+        c = groups[tag].cfg
+        validate(c.replace(coefs={**c.coefs, **{k[6:]: v for k, v in s.items() if k.startswith("coefs.")}}, **traced))
         groups[tag].settings.append(i)
     return list(groups.values())
 

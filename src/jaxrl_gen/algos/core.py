@@ -564,6 +564,18 @@ class Trainer:
         stats = state.mix_stats.update(returns.reshape(-1))
         return stats.scale(reward), state.replace(mix_stats=stats, mix_acc=acc)
 
+    def _bonus_pick(self, hp: HParams) -> tuple[list[jax.Array], jax.Array]:
+        """Which intrinsic rewards a run learns from, and their scale: with one module, it, scaled by
+        ``coefs.int_coef_NAME`` (default 1); with several (``bonus = "ride+icm"``), only module
+        ``coefs.bonus_pick`` (default 0), scaled by its own ``int_coef_NAME``. The others still compute
+        their rewards and train their models on the run's data, which the policy never sees; so one program
+        holds several methods, each run's choice traced (a sweep over ``coefs.bonus_pick``)."""
+        mods = self.algo.intrinsic
+        pick = hp.coefs.get("bonus_pick", jnp.float32(0.0))
+        picked = [jnp.float32(1.0)] if len(mods) == 1 else [(pick == i).astype(jnp.float32) for i in range(len(mods))]
+        scale = sum(w * hp.coefs.get(f"int_coef_{m.name}", jnp.float32(1.0)) for m, w in zip(mods, picked))
+        return picked, jnp.asarray(scale, jnp.float32)
+
     def update_step(self, state: TrainState, hp: HParams, update: jax.Array):
         """One update of one run. ``update`` is the (unbatched) update index."""
         state, traj = self._rollout(state, hp)
@@ -572,16 +584,17 @@ class Trainer:
         metrics: dict[str, jax.Array] = {}
         int_reward = {}
         r_int_sum = jnp.zeros_like(traj["reward"])
-        for m in self.algo.intrinsic:
+        picked, int_scale = self._bonus_pick(hp)
+        for m, w in zip(self.algo.intrinsic, picked):
             r_int = int_reward[m.name] = m.reward(state.intr[m.name], traj)
-            r_int_sum = r_int_sum + r_int
+            r_int_sum = r_int_sum + w * r_int
             metrics[f"{m.name}/reward"] = r_int.mean()
         norm = self.cfg.bonus_norm
         if norm == "intrinsic":
             r_int_sum, state = self._return_normalize(state, r_int_sum, None, hp.gamma)
         reward = hp.ext_coef * traj["reward"]
         if self.algo.intrinsic:
-            reward = reward + hp.int_coef * r_int_sum
+            reward = reward + hp.int_coef * int_scale * r_int_sum
         if norm == "total":
             reward, state = self._return_normalize(state, reward, traj["done"], hp.gamma)
             reward = jnp.clip(reward, -10.0, 10.0)

@@ -51,7 +51,7 @@ import optax
 
 from jaxrl_gen.algos.core import global_norm, nanmean
 from jaxrl_gen.algos.plugins import IntrinsicReward, Transition
-from jaxrl_gen.config import BONUSES
+from jaxrl_gen.config import BONUSES, bonus_parts
 from jaxrl_gen.networks import StridedConv3x3
 #: the thesis's methods and ablations as configuration (Fig. 5.3, 5.4): name -> options
 METHODS: dict[str, dict[str, Any]] = {
@@ -355,7 +355,6 @@ def _clip(tree: Any, max_norm: jax.Array) -> Any:
 
 
 def build_bonus(cfg: Any, env: Any, env_params: Any) -> tuple[IntrinsicReward, ...]:
-    """The configured bonus as a tuple of intrinsic modules (empty for ``bonus = "none"``)."""
-    if cfg.bonus == "none":
-        return ()
-    return (ExplorationBonus(cfg.bonus, env, env_params, cfg.count_table_bits),)
+    """The configured bonuses as a tuple of intrinsic modules (empty for ``bonus = "none"``; several for
+    ``"ride+icm"``, of which ``coefs.bonus_pick`` picks each run's, in the core)."""
+    return tuple(ExplorationBonus(b, env, env_params, cfg.count_table_bits) for b in bonus_parts(cfg.bonus))

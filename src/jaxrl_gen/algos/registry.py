@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
-from jaxrl_gen.config import FIELDS, Config, ConfigError
+from jaxrl_gen.config import BONUSES, FIELDS, Config, ConfigError, bonus_parts
 
 
 @dataclass(frozen=True)
@@ -71,8 +71,9 @@ def validate(cfg: Config) -> None:
         raise ConfigError(str(e)) from None
     for name, f in FIELDS.items():
         choices = f.metadata.get("choices")
-        if choices and getattr(cfg, name) not in choices:
+        if choices and name != "bonus" and getattr(cfg, name) not in choices:
             raise ConfigError(f"option {name!r}: {getattr(cfg, name)!r} is not one of {', '.join(choices)}")
+    _validate_bonus(cfg)
     if cfg.obs_transform not in OBS_TRANSFORMS:
         from jaxrl_gen.envs.registry import unknown
 
@@ -126,6 +127,24 @@ def validate(cfg: Config) -> None:
         raise ConfigError(str(e)) from None
     except (TypeError, ValueError) as e:
         raise ConfigError(f"environment {cfg.env!r}: {e}") from None
+
+
+def _validate_bonus(cfg: Config) -> None:
+    """``bonus``: one of BONUSES, or distinct bonuses other than none joined by '+'; ``coefs.bonus_pick``
+    (which of them each run learns from) an index into them, ``coefs.int_coef_NAME`` only for named ones."""
+    parts = bonus_parts(cfg.bonus)
+    if cfg.bonus != "none" and (not parts or any(b not in BONUSES or b == "none" for b in parts)
+                                or len(set(parts)) < len(parts)):
+        raise ConfigError(f"option 'bonus': {cfg.bonus!r} is not one of {', '.join(BONUSES)}, nor distinct ones "
+                          f"of {', '.join(BONUSES[1:])} joined by '+' (e.g. ride+icm)")
+    named = ", ".join(f"{i} = {b}" for i, b in enumerate(parts)) or "none: bonus is 'none'"
+    pick = cfg.coefs.get("bonus_pick")
+    if pick is not None and (float(pick) != int(pick) or not 0 <= int(pick) < max(1, len(parts)) or not parts):
+        raise ConfigError(f"coefs.bonus_pick={pick!r} picks no bonus of bonus={cfg.bonus!r}; valid: {named}")
+    for k in cfg.coefs:
+        if k.startswith("int_coef_") and k[9:] not in parts:
+            raise ConfigError(f"coefs.{k}: {k[9:]!r} is not a bonus of bonus={cfg.bonus!r} "
+                              f"(valid: {', '.join(f'int_coef_{b}' for b in parts) or 'none'})")
 
 
 def config_for(algo: str, options: dict[str, Any] | None = None) -> Config:

@@ -543,7 +543,8 @@ def _analyse_state(trainer: Any, state: Any, info: dict[str, Any], play: Any, op
     rec, r_int, per_ep = jax.device_get(play(state, jnp.int32(level), jax.random.PRNGKey(seed)))
     arrays = {k: np.asarray(v) for k, v in {**rec, **per_ep}.items()}
     names = [m.name for m in trainer.algo.intrinsic]
-    bonus = cfg.bonus if cfg.bonus in r_int else (names[0] if names else None)
+    pick = (info["run_info"].get("params") or {}).get("coefs.bonus_pick", cfg.coefs.get("bonus_pick", 0))
+    bonus = names[int(pick)] if names else None  # the run's bonus; with several (ride+icm), the one it learned from
     for name, r in r_int.items():
         arrays["int_reward" if name == bonus else f"int_reward_{name}"] = np.asarray(r)
     r = arrays.get("int_reward")
@@ -572,7 +573,7 @@ def _analyse_state(trainer: Any, state: Any, info: dict[str, Any], play: Any, op
     arrays["visits"] = visits
     live = arrays["live"]
     summary = {
-        "run_dir": str(run_dir), "env": cfg.env, "algo": cfg.algo, "bonus": cfg.bonus, "run": run,
+        "run_dir": str(run_dir), "env": cfg.env, "algo": cfg.algo, "bonus": bonus or "none", "run": run,
         "seed": info["run_info"].get("seed"), "checkpoint_update": update, "level": level, "episodes": episodes,
         "max_steps": int(live.shape[0]), "policy_seed": seed,
         "success_rate": float(arrays["success"].mean()), "mean_length": float(arrays["length"].mean()),
