@@ -86,6 +86,7 @@ import numpy as np
 
 from jaxrl_gen.algos import exploration as X
 from jaxrl_gen.algos.plugins import Transition
+from jaxrl_gen.config import bonus_parts
 
 ACTIONS = X.ACTION_NAMES
 TURNS, FORWARD, INTERACT = (0, 1), (2,), (3, 4, 5)
@@ -847,13 +848,17 @@ def run_summary(rows: list[dict[str, Any]], windows: int = 8, frames: int | None
             "distinct_states": [float(a / b) if b else None for a, b in dist], "last_eval": list(last_eval.values())}
 
 
-def _resolve_metrics(keys: Sequence[str], run_dir: Path) -> list[str]:
+def _resolve_metrics(keys: Sequence[str], run_dir: Path, params: dict[str, Any] | None = None) -> list[str]:
     """``keys`` with a leading ``bonus/`` replaced by the run's bonus name (the prefix its intrinsic
-    reward logs under: ``ride/``, ``count/``, ...), so one column serves runs of different bonuses;
-    the run's config is read once, and only if some key needs it."""
+    reward logs under: ``ride/``, ``count/``, ...), so one column serves runs of different bonuses; where
+    the program holds several (``ride+icm``), the one the setting (swept ``params``) learns from. The
+    run's config is read only if some key needs it."""
     if not any(k.startswith("bonus/") for k in keys):
         return list(keys)
-    bonus = _read_json(run_dir / "config.json").get("config", {}).get("bonus", "none")
+    cfg = _read_json(run_dir / "config.json").get("config", {})
+    parts = bonus_parts(cfg.get("bonus", "none")) or ("none",)
+    pick = (params or {}).get("coefs.bonus_pick", cfg.get("coefs", {}).get("bonus_pick", 0))
+    bonus = parts[int(pick)]
     return [f"{bonus}/{k[len('bonus/'):]}" if k.startswith("bonus/") else k for k in keys]
 
 
@@ -903,11 +908,11 @@ def summary_markdown(run_dirs: Sequence[str | Path], labels: Sequence[str] | Non
     found, logged = {k: False for k in metrics}, set()
     for i, (d, name) in enumerate(dirs):
         rows = _metrics(d)
-        keys = _resolve_metrics(metrics, d)
         logged |= {k for r in rows[:50] for k in r}
         settings = _settings(rows)
         base = labels[i] if labels else name
         for g, params in settings.items():
+            keys = _resolve_metrics(metrics, d, params)
             s = run_summary(rows, windows, frames, g)
             lab = _params_label(base, params) if len(settings) > 1 else base
             dist = " / ".join("—" if v is None else f"{v:.0f}" for v in s["distinct_states"])
