@@ -131,7 +131,8 @@ def validate(cfg: Config) -> None:
 
 def _validate_bonus(cfg: Config) -> None:
     """``bonus``: one of BONUSES, or distinct bonuses other than none joined by '+'; ``coefs.bonus_pick``
-    (which of them each run learns from) an index into them, ``coefs.int_coef_NAME`` only for named ones."""
+    (which of them each run learns from) an index into them; ``coefs.int_coef_NAME`` names a bonus (one the
+    program lacks is unused, so a preset of several also serves ``--bonus ride``)."""
     parts = bonus_parts(cfg.bonus)
     if cfg.bonus != "none" and (not parts or any(b not in BONUSES or b == "none" for b in parts)
                                 or len(set(parts)) < len(parts)):
@@ -142,9 +143,9 @@ def _validate_bonus(cfg: Config) -> None:
     if pick is not None and (float(pick) != int(pick) or not 0 <= int(pick) < max(1, len(parts)) or not parts):
         raise ConfigError(f"coefs.bonus_pick={pick!r} picks no bonus of bonus={cfg.bonus!r}; valid: {named}")
     for k in cfg.coefs:
-        if k.startswith("int_coef_") and k[9:] not in parts:
-            raise ConfigError(f"coefs.{k}: {k[9:]!r} is not a bonus of bonus={cfg.bonus!r} "
-                              f"(valid: {', '.join(f'int_coef_{b}' for b in parts) or 'none'})")
+        if k.startswith("int_coef_") and k[9:] not in BONUSES[1:]:
+            raise ConfigError(f"coefs.{k}: {k[9:]!r} is not a bonus (valid: "
+                              f"{', '.join(f'int_coef_{b}' for b in BONUSES[1:])})")
 
 
 def config_for(algo: str, options: dict[str, Any] | None = None) -> Config:
