@@ -565,11 +565,12 @@ class Trainer:
         return stats.scale(reward), state.replace(mix_stats=stats, mix_acc=acc)
 
     def _bonus_pick(self, hp: HParams) -> tuple[list[jax.Array], jax.Array]:
-        """Which intrinsic rewards a run learns from, and their scale: with one module, it, scaled by
-        ``coefs.int_coef_NAME`` (default 1); with several (``bonus = "ride+icm"``), only module
-        ``coefs.bonus_pick`` (default 0), scaled by its own ``int_coef_NAME``. The others still compute
-        their rewards and train their models on the run's data, which the policy never sees; so one program
-        holds several methods, each run's choice traced (a sweep over ``coefs.bonus_pick``)."""
+        """Per-module weights of the intrinsic rewards a run learns from, and their scale (times
+        ``int_coef``): one module has weight 1 and scale ``coefs.int_coef_NAME`` (default 1); of several
+        (``bonus = "ride+icm"``) only module ``coefs.bonus_pick`` (default 0) counts, at its own
+        ``int_coef_NAME``. The others still compute their rewards and train their models on the run's data,
+        which the policy never sees; so one program holds several methods, each run's choice traced (a sweep
+        over ``coefs.bonus_pick``)."""
         mods = self.algo.intrinsic
         pick = hp.coefs.get("bonus_pick", jnp.float32(0.0))
         picked = [jnp.float32(1.0)] if len(mods) == 1 else [(pick == i).astype(jnp.float32) for i in range(len(mods))]

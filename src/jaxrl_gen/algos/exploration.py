@@ -34,7 +34,9 @@ different state). Every module also logs ``<bonus>/episodic_factor``, the mean `
 per step, and RIDE ``ride/impact``, the mean ``||phi(s') - phi(s)||``, the two factors of its reward.
 
 Traced coefficients (``--coefs``): ``fwd_coef``, ``inv_coef``, ``rnd_coef``, ``int_lr`` (1e-4),
-``int_max_grad_norm`` (40). Deliberate difference from the original: at an episode's end ``s'``
+``int_max_grad_norm`` (40). Several bonuses can share one program (``bonus = "ride+icm"``: one module each,
+the traced ``bonus_pick`` choosing the reward each run learns from and ``int_coef_NAME`` its scale; see
+``Trainer._bonus_pick``). Deliberate difference from the original: at an episode's end ``s'``
 is the true final state, not the next episode's first frame (the original's actors auto-reset
 before the bonus is computed).
 """
