@@ -387,3 +387,16 @@ def test_bonus_metrics_resolve_to_each_settings_own_bonus(tmp_path):
     assert _resolve_metrics(["bonus/reward"], tmp_path, {}) == ["ride/reward"]
     (tmp_path / "config.json").write_text(json.dumps({"config": {"bonus": "count", "coefs": {}}}))
     assert _resolve_metrics(["bonus/impact"], tmp_path) == ["count/impact"]
+
+
+def test_learning_curves_of_a_multi_bonus_program_plot_its_distinct_states(tmp_path):
+    """A ``ride+icm`` program logs ``ride/distinct_states`` and ``icm/distinct_states`` (the same counts); the
+    curves' distinct-states panel reads the first."""
+    (tmp_path / "config.json").write_text(json.dumps({"config": {"bonus": "ride+icm", "algo": "impala",
+                                                                 "env": "MultiRoom-N2-S4", "coefs": {}}}))
+    rows = [{"run": 0, "seed": 0, "setting": 0, "update": u, "env_steps": 100 * (u + 1), "train/success": 0.5,
+             "train/episodes": 2.0, "ride/distinct_states": 3.0 + u, "icm/distinct_states": 3.0 + u} for u in range(4)]
+    (tmp_path / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    out = A.learning_curves([tmp_path], tmp_path / "curves")
+    distinct = out["series"][0]["distinct"]
+    assert distinct and list(next(iter(distinct.values()))["mean"]) == [3.0, 4.0, 5.0, 6.0]

@@ -979,8 +979,8 @@ def learning_curves(run_dirs: Sequence[str | Path], out: str | Path, metric: str
         panels = {"metric": seed_curves(rows, metric, smooth, episodes)}
         if threshold is not None:
             panels["frames_to"] = frames_to(rows, metric, threshold, smooth, episodes)
-        if bonus != "none":
-            panels["distinct"] = seed_curves(rows, f"{bonus}/distinct_states", smooth, episodes)
+        if bonus != "none":  # every module of a program counts the same states; the first one's metric
+            panels["distinct"] = seed_curves(rows, f"{bonus_parts(bonus)[0]}/distinct_states", smooth, episodes)
         series.append({"dir": str(d), "label": base, "bonus": bonus, "algo": algo, "env": c.get("env"),
                        "settings": _settings(rows), **panels})
     seen_labels = [s["label"] for s in series]
