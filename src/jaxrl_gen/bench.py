@@ -198,9 +198,10 @@ def bench_explore(path: str, batch_sizes: list[int], updates: int, num_seeds: in
         base = {**opts, "num_envs": n, "num_seeds": num_seeds, "log_every": updates,
                 "total_steps": n * opts.get("num_steps", 32) * updates * 2, "num_eval_envs": 8, "eval_steps": 8}
         for bonus in dict.fromkeys([opts.get("bonus", "none"), "none"]):
-            plain = {k: v for k, v in base.get("coefs", {}).items() if not k.startswith(("int_coef_", "bonus_pick"))}
-            cfg = config_for(opts.get("algo", "ppo"), {**base, "bonus": bonus} if bonus != "none" else
-                             {**base, "bonus": bonus, "coefs": plain})
+            run_opts = {**base, "bonus": bonus}
+            if bonus == "none":  # no bonus to pick from
+                run_opts["coefs"] = {k: v for k, v in base.get("coefs", {}).items() if k != "bonus_pick"}
+            cfg = config_for(opts.get("algo", "ppo"), run_opts)
             tr = Trainer(cfg)
             hp = batch_hparams(cfg)
             state = tr.init(run_keys(cfg), hp)

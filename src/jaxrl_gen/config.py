@@ -29,6 +29,14 @@ def bonus_parts(bonus: str) -> tuple[str, ...]:
     return () if bonus == "none" else tuple(bonus.split("+"))
 
 
+def picked_bonus(bonus: str, coefs: dict[str, Any], params: dict[str, Any] | None = None) -> str | None:
+    """The bonus a run learns from: of ``bonus_parts(bonus)``, the one at its sweep setting's
+    ``coefs.bonus_pick`` (``params``), else at ``coefs["bonus_pick"]``, else the first; None without a bonus."""
+    parts = bonus_parts(bonus)
+    pick = (params or {}).get("coefs.bonus_pick", coefs.get("bonus_pick", 0))
+    return parts[int(pick)] if parts else None
+
+
 class ConfigError(ValueError):
     """Bad user input; the CLI prints it and exits with code 2 before anything compiles."""
 

@@ -222,11 +222,15 @@ def group(base: Config, settings: list[dict[str, Any]]) -> list[Group]:
                 cfg = config_for(static["algo"], {**user, "algo": static["algo"]})
             cfg = cfg.replace(**static)
             groups[tag] = Group(cfg, [], static)
-        traced = {k: v for k, v in s.items() if k in TRACED}
-        c = groups[tag].cfg
-        validate(c.replace(coefs={**c.coefs, **{k[6:]: v for k, v in s.items() if k.startswith("coefs.")}}, **traced))
+        validate(with_traced(groups[tag].cfg, s))
         groups[tag].settings.append(i)
     return list(groups.values())
+
+
+def with_traced(cfg: Config, setting: dict[str, Any]) -> Config:
+    """``cfg`` with a setting's traced values: its TRACED keys, and its ``coefs.NAME`` merged into ``coefs``."""
+    coefs = {**cfg.coefs, **{k[6:]: v for k, v in setting.items() if k.startswith("coefs.")}}
+    return cfg.replace(coefs=coefs, **{k: v for k, v in setting.items() if k in TRACED})
 
 
 def hparams_for(cfg: Config, settings: list[dict[str, Any]], idx: list[int], num_seeds: int) -> tuple[HParams, list[dict]]:
@@ -234,8 +238,7 @@ def hparams_for(cfg: Config, settings: list[dict[str, Any]], idx: list[int], num
     per_run, info = [], []
     for s_i in idx:
         s = settings[s_i]
-        coefs = {**cfg.coefs, **{k[6:]: v for k, v in s.items() if k.startswith("coefs.")}}
-        c = cfg.replace(coefs=coefs, **{k: v for k, v in s.items() if k in TRACED})
+        c = with_traced(cfg, s)
         for seed in range(num_seeds):
             per_run.append(HParams.from_config(c))
             info.append({"setting": s_i, "seed": cfg.seed + seed, "params": s})

@@ -134,13 +134,12 @@ def _validate_bonus(cfg: Config) -> None:
     (which of them each run learns from) an index into them; ``coefs.int_coef_NAME`` names a bonus (one the
     program lacks is unused, so a preset of several also serves ``--bonus ride``)."""
     parts = bonus_parts(cfg.bonus)
-    if cfg.bonus != "none" and (not parts or any(b not in BONUSES or b == "none" for b in parts)
-                                or len(set(parts)) < len(parts)):
+    if any(b not in BONUSES[1:] for b in parts) or len(set(parts)) < len(parts):
         raise ConfigError(f"option 'bonus': {cfg.bonus!r} is not one of {', '.join(BONUSES)}, nor distinct ones "
                           f"of {', '.join(BONUSES[1:])} joined by '+' (e.g. ride+icm)")
     named = ", ".join(f"{i} = {b}" for i, b in enumerate(parts)) or "none: bonus is 'none'"
     pick = cfg.coefs.get("bonus_pick")
-    if pick is not None and (float(pick) != int(pick) or not 0 <= int(pick) < max(1, len(parts)) or not parts):
+    if pick is not None and (float(pick) != int(pick) or not 0 <= int(pick) < len(parts)):
         raise ConfigError(f"coefs.bonus_pick={pick!r} picks no bonus of bonus={cfg.bonus!r}; valid: {named}")
     for k in cfg.coefs:
         if k.startswith("int_coef_") and k[9:] not in BONUSES[1:]:

@@ -86,7 +86,7 @@ import numpy as np
 
 from jaxrl_gen.algos import exploration as X
 from jaxrl_gen.algos.plugins import Transition
-from jaxrl_gen.config import bonus_parts
+from jaxrl_gen.config import bonus_parts, picked_bonus
 
 ACTIONS = X.ACTION_NAMES
 TURNS, FORWARD, INTERACT = (0, 1), (2,), (3, 4, 5)
@@ -543,9 +543,7 @@ def _analyse_state(trainer: Any, state: Any, info: dict[str, Any], play: Any, op
     out.mkdir(parents=True, exist_ok=True)
     rec, r_int, per_ep = jax.device_get(play(state, jnp.int32(level), jax.random.PRNGKey(seed)))
     arrays = {k: np.asarray(v) for k, v in {**rec, **per_ep}.items()}
-    names = [m.name for m in trainer.algo.intrinsic]
-    pick = (info["run_info"].get("params") or {}).get("coefs.bonus_pick", cfg.coefs.get("bonus_pick", 0))
-    bonus = names[int(pick)] if names else None  # the run's bonus; with several (ride+icm), the one it learned from
+    bonus = picked_bonus(cfg.bonus, cfg.coefs, info["run_info"].get("params"))  # of several, the one it learned from
     for name, r in r_int.items():
         arrays["int_reward" if name == bonus else f"int_reward_{name}"] = np.asarray(r)
     r = arrays.get("int_reward")
@@ -856,9 +854,7 @@ def _resolve_metrics(keys: Sequence[str], run_dir: Path, params: dict[str, Any] 
     if not any(k.startswith("bonus/") for k in keys):
         return list(keys)
     cfg = _read_json(run_dir / "config.json").get("config", {})
-    parts = bonus_parts(cfg.get("bonus", "none")) or ("none",)
-    pick = (params or {}).get("coefs.bonus_pick", cfg.get("coefs", {}).get("bonus_pick", 0))
-    bonus = parts[int(pick)]
+    bonus = picked_bonus(cfg.get("bonus", "none"), cfg.get("coefs", {}), params) or "none"
     return [f"{bonus}/{k[len('bonus/'):]}" if k.startswith("bonus/") else k for k in keys]
 
 
