@@ -269,9 +269,12 @@ def bench_lstm(batch_sizes: list[int], size: int, layers: int, steps: int) -> li
     return rows
 
 
+TASK_W = 60  # wide enough for the explore suite's longest rows (multi-bonus acting-only)
+
+
 def _fmt(r: dict[str, Any]) -> str:
     lib = r.get("library", "jaxrl_gen")
-    return (f"| {r['suite']:<8} | {r['task']:<34} | {lib:<10} | {r['num_envs']:>6} | "
+    return (f"| {r['suite']:<8} | {r['task']:<{TASK_W}} | {lib:<10} | {r['num_envs']:>6} | "
             f"{r['steps_per_s']:>14,.0f} | {r.get('compile_s', float('nan')):>9.2f} |")
 
 
@@ -306,8 +309,8 @@ def main(argv: list[str] | None = None) -> int:
         print("error: sizes must be >= 1", file=sys.stderr)
         return 2
     print(f"device: {device_name()} | " + ", ".join(f"{k} {v}" for k, v in versions().items()))
-    print("| suite    | task                               | library    | envs   |    env-steps/s | compile s |")
-    print("|----------|------------------------------------|------------|--------|----------------|-----------|")
+    print(f"| suite    | {'task':<{TASK_W}} | library    | envs   |    env-steps/s | compile s |")
+    print(f"|----------|{'-' * (TASK_W + 2)}|------------|--------|----------------|-----------|")
     rows: list[dict[str, Any]] = []
 
     def save() -> None:
