@@ -389,6 +389,16 @@ def test_bonus_metrics_resolve_to_each_settings_own_bonus(tmp_path):
     assert _resolve_metrics(["bonus/impact"], tmp_path) == ["count/impact"]
 
 
+def test_settings_of_a_multi_bonus_program_are_labelled_by_the_picked_bonus():
+    """A swept ``coefs.bonus_pick`` reads as the bonus it picks, where the program holds several; otherwise as is."""
+    from jaxrl_gen.report import params_label
+
+    assert params_label({"coefs.bonus_pick": 1, "lr": 3e-4}, "ride+icm") == "bonus=icm, lr=0.0003"
+    assert params_label({"coefs.bonus_pick": 0.0}, "ride+icm+count") == "bonus=ride"
+    assert params_label({"coefs.bonus_pick": 0}, "ride") == "coefs.bonus_pick=0"
+    assert params_label({}, "ride+icm") == "default"
+
+
 def test_learning_curves_of_a_multi_bonus_program_plot_its_distinct_states(tmp_path):
     """A ``ride+icm`` program logs ``ride/distinct_states`` and ``icm/distinct_states`` (the same counts); the
     curves' distinct-states panel reads the first."""

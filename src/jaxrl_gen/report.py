@@ -20,15 +20,25 @@ from typing import Any
 
 import numpy as np
 
+from jaxrl_gen.config import bonus_parts
 from jaxrl_gen.plots import curves
 from jaxrl_gen.rundir import read_metrics, sweep_parts
 
 METRICS = ("eval_test/return", "eval_train/return", "train/episode_return", "eval_test/success", "eval_train/success")
 
 
-def params_label(params: dict[str, Any]) -> str:
-    """A sweep setting named by its swept values: ``lr=0.0003, ent_coef=0.01`` (``default`` if none)."""
-    return ", ".join(f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}" for k, v in params.items()) or "default"
+def params_label(params: dict[str, Any], bonus: str = "none") -> str:
+    """A sweep setting named by its swept values: ``lr=0.0003, ent_coef=0.01`` (``default`` if none).
+    In a program of several bonuses (``bonus``, e.g. ``ride+icm``) a swept ``coefs.bonus_pick`` reads
+    as the bonus it picks: ``bonus=icm``."""
+    parts = bonus_parts(bonus)
+
+    def one(k: str, v: Any) -> str:
+        if k == "coefs.bonus_pick" and len(parts) > 1 and 0 <= int(v) < len(parts):
+            return f"bonus={parts[int(v)]}"
+        return f"{k}={v:.3g}" if isinstance(v, float) else f"{k}={v}"
+
+    return ", ".join(one(k, v) for k, v in params.items()) or "default"
 
 
 def load(dirs: list[Path]) -> list[dict[str, Any]]:
@@ -48,7 +58,7 @@ def load(dirs: list[Path]) -> list[dict[str, Any]]:
             cfg = json.loads((part / "config.json").read_text())["config"]
             for r in read_metrics(part):
                 s = r.get("setting", 0)
-                label = params_label(settings[s]) if settings else f"{cfg['algo']}"
+                label = params_label(settings[s], cfg.get("bonus", "none")) if settings else f"{cfg['algo']}"
                 rows.append({**r, "group": prefix + label, "task": cfg["env"], "source": str(d)})
     return rows
 

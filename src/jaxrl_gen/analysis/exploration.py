@@ -874,17 +874,18 @@ def _settings(rows: list[dict[str, Any]]) -> dict[int, dict[str, Any]]:
     return dict(sorted(out.items()))
 
 
-def _params_label(label: str, params: dict[str, Any]) -> str:
-    """``label [lr=0.0003, ent_coef=0.01]``: a sweep setting named by its swept values."""
+def _params_label(label: str, params: dict[str, Any], bonus: str = "none") -> str:
+    """``label [lr=0.0003, ent_coef=0.01]``: a sweep setting named by its swept values (a swept
+    ``coefs.bonus_pick`` of a several-bonus program by the bonus it picks)."""
     from jaxrl_gen.report import params_label
 
-    return f"{label} [{params_label(params)}]"
+    return f"{label} [{params_label(params, bonus)}]"
 
 
 def _setting_label(series: dict[str, Any], g: Any) -> str:
     """The label of setting ``g`` of one curves series: its swept values, or its index where none were logged."""
     params = series.get("settings", {}).get(g)
-    return _params_label(series["label"], params) if params else f"{series['label']} [setting {g}]"
+    return _params_label(series["label"], params, series.get("bonus", "none")) if params else f"{series['label']} [setting {g}]"
 
 
 def summary_markdown(run_dirs: Sequence[str | Path], labels: Sequence[str] | None = None, windows: int = 8,
@@ -910,7 +911,8 @@ def summary_markdown(run_dirs: Sequence[str | Path], labels: Sequence[str] | Non
         for g, params in settings.items():
             keys = _resolve_metrics(metrics, d, params)
             s = run_summary(rows, windows, frames, g)
-            lab = _params_label(base, params) if len(settings) > 1 else base
+            bonus = _read_json(d / "config.json")["config"].get("bonus", "none") if "coefs.bonus_pick" in params else "none"
+            lab = _params_label(base, params, bonus) if len(settings) > 1 else base
             dist = " / ".join("—" if v is None else f"{v:.0f}" for v in s["distinct_states"])
             ev = ", ".join("/".join("—" if v is None else f"{v:.2f}" for v in e) for e in s["last_eval"])
             means = sixth_means(rows, keys, frames, g)
