@@ -908,10 +908,11 @@ def summary_markdown(run_dirs: Sequence[str | Path], labels: Sequence[str] | Non
         logged |= {k for r in rows[:50] for k in r}
         settings = _settings(rows)
         base = labels[i] if labels else name
+        picks = any("coefs.bonus_pick" in p for p in settings.values())  # read the config only where a label needs it
+        bonus = _read_json(d / "config.json").get("config", {}).get("bonus", "none") if picks else "none"
         for g, params in settings.items():
             keys = _resolve_metrics(metrics, d, params)
             s = run_summary(rows, windows, frames, g)
-            bonus = _read_json(d / "config.json")["config"].get("bonus", "none") if "coefs.bonus_pick" in params else "none"
             lab = _params_label(base, params, bonus) if len(settings) > 1 else base
             dist = " / ".join("—" if v is None else f"{v:.0f}" for v in s["distinct_states"])
             ev = ", ".join("/".join("—" if v is None else f"{v:.2f}" for v in e) for e in s["last_eval"])
