@@ -377,16 +377,15 @@ def test_runs_table_has_a_setting_column_only_for_a_sweep():
     assert A.runs_markdown({**base, "runs": rows}).splitlines()[-2].endswith("| 0.3333 | - |")
 
 
-def test_bonus_metrics_resolve_to_each_settings_own_bonus(tmp_path):
+def test_bonus_metrics_resolve_to_each_settings_own_bonus():
     """``bonus/KEY`` names the run's bonus; in a program of several (``ride+icm``), the setting's pick."""
     from jaxrl_gen.analysis.exploration import _resolve_metrics
 
-    (tmp_path / "config.json").write_text(json.dumps({"config": {"bonus": "ride+icm", "coefs": {}}}))
-    assert _resolve_metrics(["bonus/reward", "loss/entropy"], tmp_path, {"coefs.bonus_pick": 1.0}) == [
+    cfg = {"bonus": "ride+icm", "coefs": {}}
+    assert _resolve_metrics(["bonus/reward", "loss/entropy"], cfg, {"coefs.bonus_pick": 1.0}) == [
         "icm/reward", "loss/entropy"]
-    assert _resolve_metrics(["bonus/reward"], tmp_path, {}) == ["ride/reward"]
-    (tmp_path / "config.json").write_text(json.dumps({"config": {"bonus": "count", "coefs": {}}}))
-    assert _resolve_metrics(["bonus/impact"], tmp_path) == ["count/impact"]
+    assert _resolve_metrics(["bonus/reward"], cfg, {}) == ["ride/reward"]
+    assert _resolve_metrics(["bonus/impact"], {"bonus": "count", "coefs": {}}) == ["count/impact"]
 
 
 def test_settings_of_a_multi_bonus_program_are_labelled_by_the_picked_bonus():

@@ -846,14 +846,12 @@ def run_summary(rows: list[dict[str, Any]], windows: int = 8, frames: int | None
             "distinct_states": [float(a / b) if b else None for a, b in dist], "last_eval": list(last_eval.values())}
 
 
-def _resolve_metrics(keys: Sequence[str], run_dir: Path, params: dict[str, Any] | None = None) -> list[str]:
-    """``keys`` with a leading ``bonus/`` replaced by the run's bonus name (the prefix its intrinsic
-    reward logs under: ``ride/``, ``count/``, ...), so one column serves runs of different bonuses; where
-    the program holds several (``ride+icm``), the one the setting (swept ``params``) learns from. The
-    run's config is read only if some key needs it."""
+def _resolve_metrics(keys: Sequence[str], cfg: dict[str, Any], params: dict[str, Any] | None = None) -> list[str]:
+    """``keys`` with a leading ``bonus/`` replaced by the bonus name of the run of config ``cfg`` (the prefix
+    its intrinsic reward logs under: ``ride/``, ``count/``, ...), so one column serves runs of different
+    bonuses; where the program holds several (``ride+icm``), the one the setting (swept ``params``) learns from."""
     if not any(k.startswith("bonus/") for k in keys):
         return list(keys)
-    cfg = _read_json(run_dir / "config.json").get("config", {})
     bonus = picked_bonus(cfg.get("bonus", "none"), cfg.get("coefs", {}), params) or "none"
     return [f"{bonus}/{k[len('bonus/'):]}" if k.startswith("bonus/") else k for k in keys]
 
@@ -908,10 +906,12 @@ def summary_markdown(run_dirs: Sequence[str | Path], labels: Sequence[str] | Non
         logged |= {k for r in rows[:50] for k in r}
         settings = _settings(rows)
         base = labels[i] if labels else name
-        picks = any("coefs.bonus_pick" in p for p in settings.values())  # read the config only where a label needs it
-        bonus = _read_json(d / "config.json").get("config", {}).get("bonus", "none") if picks else "none"
+        # the run's config, read once and only where a column (bonus/KEY) or a label (a swept pick) needs it
+        needs_cfg = any(k.startswith("bonus/") for k in metrics) or any("coefs.bonus_pick" in p for p in settings.values())
+        cfg = _read_json(d / "config.json").get("config", {}) if needs_cfg else {}
+        bonus = cfg.get("bonus", "none")
         for g, params in settings.items():
-            keys = _resolve_metrics(metrics, d, params)
+            keys = _resolve_metrics(metrics, cfg, params)
             s = run_summary(rows, windows, frames, g)
             lab = _params_label(base, params, bonus) if len(settings) > 1 else base
             dist = " / ".join("—" if v is None else f"{v:.0f}" for v in s["distinct_states"])
