@@ -10,7 +10,9 @@ import numpy as np
 import pytest
 
 from jaxrl_gen.algos.exploration import ACTION_NAMES
+from jaxrl_gen.analysis import curves as C
 from jaxrl_gen.analysis import exploration as A
+from jaxrl_gen.analysis import figures as F
 from jaxrl_gen.run import main as run_main
 
 # level 2 of MultiRoom-N2-S4: the goal is two cells from the start, so a near-random policy reaches
@@ -178,15 +180,15 @@ def test_door_depth_counts_the_doors_crossed():
     g[0, :] = g[-1, :] = g[:, 0] = g[:, -1] = E.WALL_CODE
     g[3, :] = E.WALL_CODE
     g[3, 2] = E.door(0, E.CLOSED)
-    d = A.door_depth(g, (1, 2))
+    d = F.door_depth(g, (1, 2))
     assert d[1, 1] == d[2, 3] == 0 and d[3, 2] == 1 and d[4, 1] == d[5, 3] == 1
     assert d[0, 0] == d[3, 1] == -1
     g[5, 1:4] = E.WALL_CODE
     g[4, 1:4] = E.WALL_CODE
-    assert A.door_depth(g, (1, 2))[5, 2] == -1
+    assert F.door_depth(g, (1, 2))[5, 2] == -1
     rec = {"live": np.array([[True, True], [True, False]]), "pos": np.array([[[1, 2], [2, 2]], [[2, 2], [3, 2]]]),
            "next_pos": np.array([[[2, 2], [3, 2]], [[3, 2], [4, 2]]])}
-    assert A.rooms_reached(d, rec).tolist() == [2, 2]
+    assert F.rooms_reached(d, rec).tolist() == [2, 2]
 
 
 def test_bad_run_dir_exits_2(tmp_path):
@@ -234,15 +236,15 @@ def test_frames_to_threshold_per_seed_on_known_rows():
     rows = [{"env_steps": 100 * (i + 1), "run": r, "setting": 0, "m": v}
             for r, vs in vals.items() for i, v in enumerate(vs)]
     rows.append({"env_steps": 500, "run": 0, "setting": 0, "m": None})  # unlogged values are skipped
-    (t,) = A.frames_to(rows, "m", 0.9).values()
+    (t,) = C.frames_to(rows, "m", 0.9).values()
     assert t["frames"] == {0: 300, 1: None, 2: 100} and t["reached"] == 2 and t["runs"] == 3
     assert t["final"] == {0: 1.0, 1: 0.2, 2: 1.0}
     # run 2 reaches 0.9 at once, falls to 0 and recovers: its lowest after reaching is that 0
     assert t["lowest"] == {0: (1.0, 300), 1: None, 2: (0.0, 200)}
     # means of the last 2 logs (the first log alone): run 0 -> 0 .25 .75 1, run 2 -> 1 .5 .5 1
-    (t2,) = A.frames_to(rows, "m", 0.7, smooth=2).values()
+    (t2,) = C.frames_to(rows, "m", 0.7, smooth=2).values()
     assert t2["frames"] == {0: 300, 1: None, 2: 100}
-    (t3,) = A.frames_to(rows, "m", 0.8, smooth=2).values()
+    (t3,) = C.frames_to(rows, "m", 0.8, smooth=2).values()
     assert t3["frames"] == {0: 400, 1: None, 2: 100}
 
 
@@ -260,20 +262,20 @@ def test_run_summary_counts_goal_reaches_windows_distinct_states_and_last_evals(
          "eval_train/success": 0.5, "eval_test/success": 0.75},
         {"env_steps": 600, "run": 1, "train/success": 0.0, "train/episodes": 4, "ride/distinct_states": 60.0},
     ]
-    s = A.run_summary(rows, windows=3)
+    s = C.run_summary(rows, windows=3)
     assert s["frames_per_seed"] == 600 and s["seeds"] == 2 and s["episodes"] == 17
     assert s["successes"] == 6 and s["per_window"] == [2, 3, 1] and s["per_seed"] == [3, 3]
     # sixth 1 (frames 1-100): 10; sixth 4 (301-400): 20; sixth 6 (501-600): (40*4 + 60*4) / 8 = 50
     assert s["distinct_states"] == [10.0, 20.0, 50.0]
     assert s["last_eval"] == [[0.5, 0.75], [None, None]]
     # a common span of 300 frames: the rows past it are dropped, the windows are 100 frames each
-    c = A.run_summary(rows, windows=3, frames=300)
+    c = C.run_summary(rows, windows=3, frames=300)
     assert c["frames_per_seed"] == 200 and c["per_window"] == [2, 0, 0] and c["episodes"] == 6
     assert c["distinct_states"] == [None, 30.0, None]  # sixths of 300: 1-50, 151-200, 251-300
     with pytest.raises(ValueError, match="no metrics"):
-        A.run_summary([])
+        C.run_summary([])
     with pytest.raises(ValueError, match="at or before 50 frames"):
-        A.run_summary(rows, frames=50)
+        C.run_summary(rows, frames=50)
 
 
 def test_summary_metrics_columns_are_sixth_means_and_bonus_names_each_runs_own_prefix(tmp_path, capsys):
@@ -283,11 +285,11 @@ def test_summary_metrics_columns_are_sixth_means_and_bonus_names_each_runs_own_p
     rows = [{"env_steps": 100 * (i + 1), "run": r, "ride/reward": v, "loss/entropy": 1.0 + i}
             for i, vals in enumerate([(0.1, 0.3), (5.0, 5.0), (9.0, 9.0), (0.2, nan), (7.0, 7.0), (0.4, 0.6)])
             for r, v in enumerate(vals)]
-    m = A.sixth_means(rows, ["ride/reward", "loss/entropy", "absent"])
+    m = C.sixth_means(rows, ["ride/reward", "loss/entropy", "absent"])
     assert np.allclose(m["ride/reward"], [0.2, 0.2, 0.5]) and m["loss/entropy"] == [1.0, 4.0, 6.0]
     assert m["absent"] == [None, None, None]
     # a span of 300: sixths 1-50 (no log), 151-200, 251-300
-    assert A.sixth_means(rows, ["ride/reward"], frames=300)["ride/reward"] == [None, 5.0, 9.0]
+    assert C.sixth_means(rows, ["ride/reward"], frames=300)["ride/reward"] == [None, 5.0, 9.0]
     for name, bonus in (("a", "ride"), ("b", "none")):
         (tmp_path / name).mkdir()
         (tmp_path / name / "config.json").write_text(json.dumps({"config": {"bonus": bonus}}))
@@ -298,7 +300,7 @@ def test_summary_metrics_columns_are_sixth_means_and_bonus_names_each_runs_own_p
     assert head.endswith("| bonus/reward, sixths 1 / 4 / 6 | loss/entropy, sixths 1 / 4 / 6 |")
     assert a.endswith("| 0.2 / 0.2 / 0.5 | 1 / 4 / 6 |") and b.endswith("| — / — / — | 1 / 4 / 6 |")
     with pytest.raises(ValueError, match="no run logged bonus/rewrd; logged keys: env_steps, loss/entropy"):
-        A.summary_markdown(dirs, metrics=["bonus/rewrd"])
+        C.summary_markdown(dirs, metrics=["bonus/rewrd"])
 
 
 def test_summary_of_a_sweep_directory_has_one_row_per_setting(tmp_path, capsys):
@@ -308,13 +310,13 @@ def test_summary_of_a_sweep_directory_has_one_row_per_setting(tmp_path, capsys):
              "train/episodes": 4} for g, (lr, succ) in enumerate([(1e-4, 0.0), (2e-3, 0.5)])]
     (tmp_path / "part-000").mkdir()
     (tmp_path / "part-000" / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
-    assert A.run_summary(rows, windows=1, setting=1)["successes"] == 2
+    assert C.run_summary(rows, windows=1, setting=1)["successes"] == 2
     assert A.main(["summary", str(tmp_path / "part-000")]) == 0
     _, _, a, b = capsys.readouterr().out.splitlines()
     assert a.startswith("| part-000 [lr=0.0001] | 0.00M | 0 / 4 |")
     assert b.startswith("| part-000 [lr=0.002] | 0.00M | 2 / 4 |")
     (tmp_path / "part-000" / "config.json").write_text(json.dumps({"config": {"bonus": "none", "algo": "impala"}}))
-    A.learning_curves([tmp_path / "part-000"], tmp_path / "c", threshold=0.4)
+    C.learning_curves([tmp_path / "part-000"], tmp_path / "c", threshold=0.4)
     table = (tmp_path / "c" / "frames_to.md").read_text()
     assert "| none (impala) [lr=0.0001] | None | 0/1 | never |" in table
     assert "| none (impala) [lr=0.002] | None | 1/1 | 100 |" in table
@@ -324,7 +326,7 @@ def test_summary_of_a_sweep_directory_has_one_row_per_setting(tmp_path, capsys):
     _, _, a, b = capsys.readouterr().out.splitlines()
     assert a.startswith(f"| {tmp_path.name} [lr=0.0001] | 0.00M | 0 / 4 |")
     assert b.startswith(f"| {tmp_path.name} [lr=0.002] | 0.00M | 2 / 4 |")
-    A.learning_curves([tmp_path], tmp_path / "c2", threshold=0.4)
+    C.learning_curves([tmp_path], tmp_path / "c2", threshold=0.4)
     assert "| none (impala) [lr=0.002] | None | 1/1 | 100 |" in (tmp_path / "c2" / "frames_to.md").read_text()
 
 
@@ -338,26 +340,26 @@ def test_read_metrics_falls_back_to_the_gzipped_results_copy_but_a_live_run_dir_
     rows = [{"update": 0, "env_steps": 8}, {"update": 1, "env_steps": 16}]
     text = "".join(json.dumps(r) + "\n" for r in rows)
     (tmp_path / "metrics.jsonl.gz").write_bytes(gzip.compress((text + '{"upd').encode()))
-    assert read_metrics(tmp_path) == rows and A._metrics(tmp_path) == rows
+    assert read_metrics(tmp_path) == rows and C._metrics(tmp_path) == rows
     assert RunDir(tmp_path).read_metrics() == []
     (tmp_path / "metrics.jsonl").write_text(json.dumps(rows[0]) + "\n")
     assert read_metrics(tmp_path) == rows[:1] == RunDir(tmp_path).read_metrics()
     with pytest.raises(FileNotFoundError, match="metrics.jsonl.gz"):
-        A._metrics(tmp_path / "none")
+        C._metrics(tmp_path / "none")
 
 
 def test_rolling_mean_over_the_last_episodes_weights_logs_by_their_episode_counts():
     # run 0: one lucky episode first (success 1 of 1), then 0 of 4, then 4 of 4
     rows = [{"env_steps": 100 * (i + 1), "run": 0, "m": v, "train/episodes": n}
             for i, (v, n) in enumerate([(1.0, 1), (0.0, 4), (float("nan"), 0), (1.0, 4)])]
-    (runs,) = A.per_seed(rows, "m", episodes=5).values()
+    (runs,) = C.per_seed(rows, "m", episodes=5).values()
     xs, vals = runs[0]
     # no point before 5 episodes; at 200: (1 + 0) / 5; at 300 (no episode ended) the same;
     # at 400: the logs at 200..400 hold 8 >= 5 -> 4 / 8
     assert xs.tolist() == [200, 300, 400] and np.allclose(vals, [0.2, 0.2, 0.5])
-    (t,) = A.frames_to(rows, "m", 0.9).values()
+    (t,) = C.frames_to(rows, "m", 0.9).values()
     assert t["frames"] == {0: 100}  # per-log values count the lucky episode as solved
-    (t5,) = A.frames_to(rows, "m", 0.9, episodes=5).values()
+    (t5,) = C.frames_to(rows, "m", 0.9, episodes=5).values()
     assert t5["frames"] == {0: None} and t5["final"] == {0: 0.5}
 
 
@@ -379,7 +381,7 @@ def test_runs_table_has_a_setting_column_only_for_a_sweep():
 
 def test_bonus_metrics_resolve_to_each_settings_own_bonus():
     """``bonus/KEY`` names the run's bonus; in a program of several (``ride+icm``), the setting's pick."""
-    from jaxrl_gen.analysis.exploration import _resolve_metrics
+    from jaxrl_gen.analysis.curves import _resolve_metrics
 
     cfg = {"bonus": "ride+icm", "coefs": {}}
     assert _resolve_metrics(["bonus/reward", "loss/entropy"], cfg, {"coefs.bonus_pick": 1.0}) == [
@@ -406,6 +408,6 @@ def test_learning_curves_of_a_multi_bonus_program_plot_its_distinct_states(tmp_p
     rows = [{"run": 0, "seed": 0, "setting": 0, "update": u, "env_steps": 100 * (u + 1), "train/success": 0.5,
              "train/episodes": 2.0, "ride/distinct_states": 3.0 + u, "icm/distinct_states": 3.0 + u} for u in range(4)]
     (tmp_path / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
-    out = A.learning_curves([tmp_path], tmp_path / "curves")
+    out = C.learning_curves([tmp_path], tmp_path / "curves")
     distinct = out["series"][0]["distinct"]
     assert distinct and list(next(iter(distinct.values()))["mean"]) == [3.0, 4.0, 5.0, 6.0]

@@ -24,12 +24,18 @@ def curves(rows: list[dict[str, Any]], key: str, group: str = "setting") -> dict
     return out
 
 
-def learning_curve(rows: list[dict[str, Any]], path: str | Path, title: str = "") -> Path:
+def pyplot() -> Any:
+    """``matplotlib.pyplot`` on the file-only Agg backend (imported on first use: plotting is optional)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    return plt
+
+
+def learning_curve(rows: list[dict[str, Any]], path: str | Path, title: str = "") -> Path:
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(6.4, 4.0))
     series = [("train/episode_return", "train (rollouts)", "C0"), ("eval_train/return", "eval: train levels", "C1"),
               ("eval_test/return", "eval: held-out levels", "C2")]

@@ -21,7 +21,7 @@ from typing import Any
 import numpy as np
 
 from jaxrl_gen.config import bonus_parts
-from jaxrl_gen.plots import curves
+from jaxrl_gen.plots import curves, pyplot
 from jaxrl_gen.rundir import read_metrics, sweep_parts
 
 METRICS = ("eval_test/return", "eval_train/return", "train/episode_return", "eval_test/success", "eval_train/success")
@@ -119,11 +119,7 @@ def _table(title: str, agg: dict[str, dict[str, Any]], unit: str = "") -> str:
 
 
 def plot(rows, metric: str, agg: dict[str, dict[str, Any]], out: Path) -> list[Path]:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(7, 4.2))
     for i, (g, (x, m, s)) in enumerate(sorted(curves(rows, metric, group="group").items())):
         ax.plot(x, m, label=g, color=f"C{i % 10}")
