@@ -100,7 +100,8 @@ def _check_run(run: int, n: int) -> None:
 
 
 def _pick(state: Any, run: int) -> Any:
-    return jax.tree_util.tree_map(lambda x: jnp.asarray(np.asarray(x)[run]), state)
+    """Run ``run`` of a state with a leading runs axis, sliced where it lies (no host round trip)."""
+    return jax.tree_util.tree_map(lambda x: jnp.asarray(x[run]), state)
 
 
 def load_run(run_dir: str | Path, run: int = 0):
