@@ -51,7 +51,8 @@ def learning_curve(rows: list[dict[str, Any]], path: str | Path, title: str = ""
     n = len({r.get("run") for r in rows})
     ax.set_title(title or f"mean ± std over {n} run(s)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    if ax.get_legend_handles_labels()[0]:  # nothing logged yet (no episode ended): an empty plot, no legend
+        ax.legend(fontsize=8)
     fig.tight_layout()
     path = Path(path)
     fig.savefig(path, dpi=100)
