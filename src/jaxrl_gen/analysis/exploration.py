@@ -65,7 +65,7 @@ import numpy as np
 
 from jaxrl_gen.algos import exploration as X
 from jaxrl_gen.algos.plugins import Transition
-from jaxrl_gen.analysis.curves import learning_curves, read_json, summary_markdown
+from jaxrl_gen.analysis.curves import learning_curves, summary_markdown
 from jaxrl_gen.analysis.figures import door_depth, first_state, reward_heatmap, rooms_reached, visits_heatmap
 from jaxrl_gen.analysis.tables import fmt, per_action_table, table_markdown
 from jaxrl_gen.config import picked_bonus
@@ -80,7 +80,6 @@ def load_runs(run_dir: str | Path):
     from jaxrl_gen.rundir import RunDir
 
     path = Path(run_dir)
-    read_json(path / "config.json")
     rd = RunDir(path)
     cfg, extra = rd.read_config()
     if not rd.has_checkpoint():
