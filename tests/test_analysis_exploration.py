@@ -348,6 +348,16 @@ def test_read_metrics_falls_back_to_the_gzipped_results_copy_but_a_live_run_dir_
         C._metrics(tmp_path / "none")
 
 
+def test_run_config_names_the_directory_when_config_json_is_not_a_runs(tmp_path):
+    with pytest.raises(FileNotFoundError, match=f"{tmp_path} is not a run directory"):
+        C.run_config(tmp_path)
+    (tmp_path / "config.json").write_text('{"sweep": {}}')
+    with pytest.raises(ValueError, match=r"has no 'config' entry \(keys: \['sweep'\]\)"):
+        C.run_config(tmp_path)
+    (tmp_path / "config.json").write_text('{"config": {"bonus": "ride"}}')
+    assert C.run_config(tmp_path) == {"bonus": "ride"}
+
+
 def test_rolling_mean_over_the_last_episodes_weights_logs_by_their_episode_counts():
     # run 0: one lucky episode first (success 1 of 1), then 0 of 4, then 4 of 4
     rows = [{"env_steps": 100 * (i + 1), "run": 0, "m": v, "train/episodes": n}

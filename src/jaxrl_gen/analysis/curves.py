@@ -48,6 +48,15 @@ def read_json(path: Path) -> dict[str, Any]:
     return json.loads(path.read_text())
 
 
+def run_config(path: Path) -> dict[str, Any]:
+    """The training config a run directory was made with (``config.json``'s ``config``), with an
+    error that names the directory when the file is not a run's."""
+    data = read_json(path / "config.json")
+    if "config" not in data:
+        raise ValueError(f"{path}/config.json has no 'config' entry (keys: {sorted(data)}): not a run directory")
+    return data["config"]
+
+
 def _metrics(path: Path) -> list[dict[str, Any]]:
     from jaxrl_gen.rundir import read_metrics
 
@@ -300,7 +309,7 @@ def summary_markdown(run_dirs: Sequence[str | Path], labels: Sequence[str] | Non
         base = labels[i] if labels else name
         # the run's config, read once and only where a column (bonus/KEY) or a label (a swept pick) needs it
         needs_cfg = any(k.startswith("bonus/") for k in metrics) or any("coefs.bonus_pick" in p for p in settings.values())
-        cfg = read_json(d / "config.json").get("config", {}) if needs_cfg else {}
+        cfg = run_config(d) if needs_cfg else {}
         bonus = cfg.get("bonus", "none")
         for g, params in settings.items():
             keys = _resolve_metrics(metrics, cfg, params)
@@ -363,7 +372,7 @@ def learning_curves(run_dirs: Sequence[str | Path], out: str | Path, metric: str
     series = []
     for i, d in enumerate(run_dirs):
         d = Path(d)
-        c = read_json(d / "config.json")["config"]
+        c = run_config(d)
         rows = _metrics(d)
         bonus, algo = c.get("bonus", "none"), c.get("algo", "?")
         base = labels[i] if labels else f"{bonus} ({algo})"
