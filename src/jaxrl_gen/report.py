@@ -22,7 +22,7 @@ import numpy as np
 
 from jaxrl_gen.config import bonus_parts
 from jaxrl_gen.plots import curves, pyplot
-from jaxrl_gen.rundir import read_metrics, sweep_parts
+from jaxrl_gen.rundir import read_config_dict, read_metrics, sweep_parts
 
 METRICS = ("eval_test/return", "eval_train/return", "train/episode_return", "eval_test/success", "eval_train/success")
 
@@ -55,7 +55,7 @@ def load(dirs: list[Path]) -> list[dict[str, Any]]:
             raise FileNotFoundError(f"{d} is neither a run directory nor a sweep directory")
         prefix = f"{d.name}: " if len(dirs) > 1 else ""
         for part in parts:
-            cfg = json.loads((part / "config.json").read_text())["config"]
+            cfg, _ = read_config_dict(part)
             for r in read_metrics(part):
                 s = r.get("setting", 0)
                 label = params_label(settings[s], cfg.get("bonus", "none")) if settings else f"{cfg['algo']}"

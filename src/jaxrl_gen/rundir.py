@@ -71,6 +71,19 @@ def sweep_parts(path: str | Path) -> list[Path]:
     return sorted(p for p in path.glob("part-*") if p.is_dir())
 
 
+def read_config_dict(run_dir: str | Path) -> tuple[dict[str, Any], dict[str, Any]]:
+    """``run_dir/config.json`` as written by :meth:`RunDir.write_config`: the training config as a plain
+    dict, and the file's other entries. Builds nothing (cheap, for readers of finished runs); errors name the folder."""
+    path = Path(run_dir)
+    p = path / "config.json"
+    if not p.exists():
+        raise FileNotFoundError(f"{path} is not a run directory (no config.json)")
+    data = json.loads(p.read_text())
+    if "config" not in data:
+        raise ValueError(f"{p} has no 'config' entry (keys: {sorted(data)}): not a run directory")
+    return data.pop("config"), data
+
+
 def read_metrics(run_dir: str | Path) -> list[dict[str, Any]]:
     """The rows of ``run_dir/metrics.jsonl``, or of ``metrics.jsonl.gz`` where only that is there (how
     ``experiments/results/`` keeps finished runs); ``[]`` if there is neither. Creates nothing."""
@@ -161,11 +174,8 @@ class RunDir:
         _atomic_write(self.path / "config.json", json.dumps(data, indent=2).encode())
 
     def read_config(self) -> tuple[Config, dict[str, Any]]:
-        p = self.path / "config.json"
-        if not p.exists():
-            raise FileNotFoundError(f"{self.path} is not a run directory (no config.json)")
-        data = json.loads(p.read_text())
-        return build(data.pop("config")), data
+        cfg, extra = read_config_dict(self.path)
+        return build(cfg), extra
 
     # ---------------------------------------------------------------- metrics
     def append_metrics(self, rows: list[dict[str, Any]]) -> None:

@@ -41,20 +41,11 @@ from jaxrl_gen.config import bonus_parts, picked_bonus
 from jaxrl_gen.plots import pyplot
 
 
-def read_json(path: Path) -> dict[str, Any]:
-    """A run directory's JSON file (``config.json``, ...), with an error that names the directory."""
-    if not path.exists():
-        raise FileNotFoundError(f"{path.parent} is not a run directory (no {path.name})")
-    return json.loads(path.read_text())
-
-
 def run_config(path: Path) -> dict[str, Any]:
-    """The training config a run directory was made with (``config.json``'s ``config``), with an
-    error that names the directory when the file is not a run's."""
-    data = read_json(path / "config.json")
-    if "config" not in data:
-        raise ValueError(f"{path}/config.json has no 'config' entry (keys: {sorted(data)}): not a run directory")
-    return data["config"]
+    """The training config a run directory was made with (``config.json``'s ``config``)."""
+    from jaxrl_gen.rundir import read_config_dict
+
+    return read_config_dict(path)[0]
 
 
 def _metrics(path: Path) -> list[dict[str, Any]]:
