@@ -16,8 +16,9 @@
 #   a CONFIG:METHOD whose run directory exists is left alone;
 #   STOP=1: SIGTERM every run at SECONDS-60 (each finishes its chunk, writes metrics and a checkpoint).
 #   RUN_ARGS: extra flags for the runs started by this call; NO_WHEELS=1: use the installed packages;
-#   WHEELS: the wheel folder to install (default .whl; `../shared/tools/gpu-wheels.sh .whl-lean distrax` builds
-#   the 7 MB this script needs, where .whl is 39 MB).
+#   WHEELS: the wheel folder to install (default .whl). Training needs only packages the GPU machine has (jax,
+#   flax, optax, chex, numpy, matplotlib, pyyaml), so NO_WHEELS=1 is enough; a folder that is carried anyway
+#   (such as the old 7 MB .whl-lean of distrax, no longer imported) is installed and left unused.
 # Across leases (a machine is given back after 30 minutes held, and each session has its own):
 #   CKPT=1 packs each run's latest checkpoint into its runs_<task>.tgz as well (where that comes to over the 16 MB a
 #   file may bring back, the checkpoints go one run per runs_<run>.ckpt.tgz instead). Put those tarballs in

@@ -29,7 +29,7 @@ SUITES = ("env", "train", "sweep", "split", "explore", "lstm", "minigrid", "pixe
 
 def versions() -> dict[str, str]:
     out = {"python": platform.python_version()}
-    for pkg in ("jax", "jaxlib", "flax", "optax", "chex", "distrax", "numpy"):
+    for pkg in ("jax", "jaxlib", "flax", "optax", "chex", "numpy"):
         try:
             out[pkg] = importlib.metadata.version(pkg)
         except importlib.metadata.PackageNotFoundError:

@@ -1,5 +1,5 @@
 """Actor-critic networks: torsos (MLP, MiniGrid conv, IMPALA ResNet), categorical and
-diagonal-Gaussian heads (distrax), optional (stacked) recurrent core, shared or separate policy/value nets.
+diagonal-Gaussian heads (``distributions``), optional (stacked) recurrent core, shared or separate policy/value nets.
 
 Every network exposes one signature, used by rollouts and losses alike::
 
@@ -17,7 +17,6 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence
 
-import distrax
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
@@ -25,6 +24,7 @@ import numpy as np
 from flax import struct
 from flax.linen.recurrent import DenseParams
 
+from jaxrl_gen.distributions import Categorical, DiagGaussian, Distribution
 from jaxrl_gen.envs.spaces import Box, Discrete
 
 TORSOS = ("mlp", "minigrid", "impala")
@@ -366,8 +366,9 @@ class ActorCritic:
             pi, v, h = outs["agent"]
         return new_carry, NetOutput(pi, v, h)
 
-    def dist(self, dist_params) -> distrax.Distribution:
+    def dist(self, dist_params) -> Distribution:
+        """The action distribution of a policy output (``NetOutput.dist_params``)."""
         if self.continuous:
             mean, log_std = dist_params
-            return distrax.MultivariateNormalDiag(mean, jnp.exp(log_std))
-        return distrax.Categorical(logits=dist_params)
+            return DiagGaussian(mean, jnp.exp(log_std))
+        return Categorical.from_logits(dist_params)
