@@ -102,6 +102,9 @@ def test_run_dir_and_resume_reproduce_uninterrupted_run(tmp_path):
     part = train_run(cfg, tmp_path / "part", progress=False, stop_after_chunks=1)
     assert part.interrupted and len(_rows(tmp_path / "part")) == 2 * cfg.log_every
     assert RunDir(full.run_dir).finished() and not RunDir(tmp_path / "part").finished()
+    again = train_run(cfg, full.run_dir, resume=True, progress=False)  # a finished run: nothing to do
+    assert (again.updates, again.env_steps, again.interrupted) == (full.updates, full.env_steps, False)
+    assert len(_rows(full.run_dir)) == 2 * 6 and again.final == pytest.approx(full.final, nan_ok=True)
     # a partial, later chunk's rows left by a crash are recomputed on resume
     with open(tmp_path / "part" / "metrics.jsonl", "a") as f:
         f.write(json.dumps({"update": 99, "env_steps": 0, "run": 0}) + "\n{broken")

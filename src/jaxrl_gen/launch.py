@@ -157,7 +157,7 @@ def train_run(cfg: Config, run_dir: str | Path | None = None, resume: bool = Fal
         bar = Progress(trainer.num_updates, progress)
         interrupted = False
         last_rows: list[dict[str, Any]] = []
-        chunk_i = start_chunk
+        done_chunks = start_chunk  # a resumed run that had finished runs no chunk
         with _Interrupt() as stop:
             for chunk_i in range(start_chunk, cfg.num_chunks):
                 t0 = time.time()
@@ -185,5 +185,5 @@ def train_run(cfg: Config, run_dir: str | Path | None = None, resume: bool = Fal
         final_tail = [r for r in rows if r["update"] == last_update]
         final = {k: _mean(final_tail, k) for k in ("train/episode_return", "eval_train/return", "eval_test/return",
                                                   "eval_train/success", "eval_test/success")}
-        updates = (chunk_i + 1) * cfg.log_every
+        updates = done_chunks * cfg.log_every
         return Summary(rd.path, updates, updates * trainer.steps_per_update, final, interrupted, time.time() - t_start)
