@@ -421,3 +421,24 @@ def test_learning_curves_of_a_multi_bonus_program_plot_its_distinct_states(tmp_p
     out = C.learning_curves([tmp_path], tmp_path / "curves")
     distinct = out["series"][0]["distinct"]
     assert distinct and list(next(iter(distinct.values()))["mean"]) == [3.0, 4.0, 5.0, 6.0]
+
+
+def test_runs_table_of_a_multi_bonus_program_gives_each_bonus_its_mean():
+    """In a program of several bonuses the runs table names each run's bonus and gives a mean per
+    bonus (the mean over all runs mixes methods); a one-bonus table keeps its one mean row."""
+    rows = [{"run": r, "seed": r, "setting": r // 2, "bonus": b, **{k: float(r) for k in A.RUN_COLUMNS}}
+            for r, b in enumerate(["ride", "ride", "icm", "icm"])]
+    stats = A.run_stats(rows)
+    assert stats["success_rate"] == {"mean": 1.5, "std": pytest.approx(np.std([0, 1, 2, 3]))}
+    assert A.run_stats([{**rows[0], "mean_rooms_reached": None}])["mean_rooms_reached"] is None
+    by = {b: A.run_stats([row for row in rows if row["bonus"] == b]) for b in ("ride", "icm")}
+    table = {"bonus": "ride+icm", "algo": "ppo", "env": "MultiRoom-N7-S4", "level": 0, "episodes": 2, "policy_seed": 0,
+             "rooms_in_level": 7, "runs": rows, "mean_std": stats, "mean_std_by_bonus": by}
+    md = A.runs_markdown(table)
+    assert "| run | seed | setting | bonus | success_rate |" in md and "| 2 | 2 | 1 | icm | 2 |" in md
+    assert "| mean +- std (ride) |  |  |  | 0.5 +- 0.5 |" in md and "| mean +- std (icm) |  |  |  | 2.5 +- 0.5 |" in md
+    assert "| mean +- std |" not in md
+    one = {**table, "bonus": "ride", "runs": [{k: v for k, v in row.items() if k != "bonus"} for row in rows[:2]],
+           "mean_std": by["ride"]}
+    del one["mean_std_by_bonus"]
+    assert "| mean +- std |  |  | 0.5 +- 0.5 |" in A.runs_markdown(one)

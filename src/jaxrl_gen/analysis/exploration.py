@@ -309,7 +309,8 @@ def analyse_runs(run_dir: str | Path, runs: Sequence[int] | None = None, level: 
     """:func:`analyse` of several runs (seeds) of one directory (default: all), loaded once and played
     by one compiled player. Each run's files go to ``OUT/run{r}`` (default ``OUT`` = ``RUN_DIR/analysis``);
     ``OUT/runs.json`` and ``OUT/runs.md`` tabulate :data:`RUN_COLUMNS` per run (with its sweep setting
-    where the directory holds several) and their mean and std over the runs; the play uses the
+    where the directory holds several, and its bonus where a program holds several) and their mean and
+    std over the runs (and over each bonus's runs: ``mean_std_by_bonus``); the play uses the
     directory's config for every run, as :func:`analyse` does. Returns ``{"results": [analyse's result
     per run], "table": ..., "files": ..., "run_dirs": [OUT/run{r}, ...]}``."""
     opts = PlayOptions(level, episodes, seed, attribute)
@@ -324,19 +325,20 @@ def analyse_runs(run_dir: str | Path, runs: Sequence[int] | None = None, level: 
     play = make_player(trainer, episodes)
     results = [_analyse_state(trainer, _pick(state, r), {"run_info": all_runs[r], **info}, play, opts,
                               run_dir=run_dir, run=r, out=d) for r, d in zip(runs, run_dirs, strict=True)]
-    # a sweep's runs differ in their setting (hyperparameters) as well as their seed
+    # a sweep's runs differ in their setting (hyperparameters) as well as their seed, and the runs of a
+    # program of several bonuses (``ride+icm``) in the bonus each learned from
     sweep = len({run.get("setting", 0) for run in all_runs}) > 1
+    bonuses = list(dict.fromkeys(res["summary"]["bonus"] for res in results))
     rows = [{"run": res["summary"]["run"], "seed": res["summary"]["seed"],
              **({"setting": all_runs[r].get("setting", 0)} if sweep else {}),
+             **({"bonus": res["summary"]["bonus"]} if len(bonuses) > 1 else {}),
              **{k: res["summary"].get(k) for k in RUN_COLUMNS}} for r, res in zip(runs, results, strict=True)]
-    stats = {}
-    for k in RUN_COLUMNS:
-        v = np.asarray([row[k] for row in rows if row[k] is not None], float)
-        stats[k] = {"mean": float(v.mean()), "std": float(v.std())} if v.size else None
     s0 = results[0]["summary"]
-    table = {"run_dir": str(run_dir), "env": s0["env"], "algo": s0["algo"], "bonus": s0["bonus"], "level": level,
+    table = {"run_dir": str(run_dir), "env": s0["env"], "algo": s0["algo"], "bonus": "+".join(bonuses), "level": level,
              "episodes": episodes, "policy_seed": seed, "rooms_in_level": s0["rooms_in_level"], "runs": rows,
-             "mean_std": stats}
+             "mean_std": run_stats(rows)}
+    if len(bonuses) > 1:  # the mean over all runs mixes methods: each bonus's own as well
+        table["mean_std_by_bonus"] = {b: run_stats([row for row in rows if row["bonus"] == b]) for b in bonuses}
     files = {"runs.json": out / "runs.json", "runs.md": out / "runs.md"}
     files["runs.json"].write_text(json.dumps(table, indent=2))
     files["runs.md"].write_text(runs_markdown(table))
@@ -349,12 +351,22 @@ def runs_markdown(table: dict[str, Any]) -> str:
     head = (f"# {table['bonus'] or 'no bonus'} ({table['algo']}) on {table['env']}, level {table['level']}: "
             f"{len(table['runs'])} runs\n\n{table['episodes']} episodes of each run's trained stochastic policy "
             f"(policy seed {table['policy_seed']}); rooms reached of {table['rooms_in_level']}.\n\n")
-    cols = ("run", "seed") + (("setting",) if "setting" in table["runs"][0] else ()) + RUN_COLUMNS
-    ms = table["mean_std"]
-    mean = ["mean +- std"] + [""] * (len(cols) - len(RUN_COLUMNS) - 1) + [
+    cols = ("run", "seed") + tuple(c for c in ("setting", "bonus") if c in table["runs"][0]) + RUN_COLUMNS
+    groups = table.get("mean_std_by_bonus") or {"": table["mean_std"]}
+    means = [[f"mean +- std{f' ({b})' if b else ''}"] + [""] * (len(cols) - len(RUN_COLUMNS) - 1) + [
         "" if ms[k] is None else f"{fmt(ms[k]['mean'])} +- {fmt(ms[k]['std'])}" for k in RUN_COLUMNS]
-    cells = [cols, ["---"] * len(cols), *([fmt(row[c]) for c in cols] for row in table["runs"]), mean]
+        for b, ms in groups.items()]
+    cells = [cols, ["---"] * len(cols), *([fmt(row[c]) for c in cols] for row in table["runs"]), *means]
     return head + "".join("| " + " | ".join(row) + " |\n" for row in cells)
+
+
+def run_stats(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, float] | None]:
+    """Mean and std over ``rows`` of each of :data:`RUN_COLUMNS` (None where no row has a value)."""
+    stats = {}
+    for k in RUN_COLUMNS:
+        v = np.asarray([row[k] for row in rows if row[k] is not None], float)
+        stats[k] = {"mean": float(v.mean()), "std": float(v.std())} if v.size else None
+    return stats
 
 
 # ----------------------------------------------------------------------------- CLI

@@ -68,8 +68,8 @@ def per_action_table(rec: dict[str, np.ndarray], r_int: np.ndarray | None) -> di
 
 
 def fmt(v: Any) -> str:
-    """A table cell: ``-`` for a missing value, else 4 significant digits."""
-    return "-" if v is None else f"{v:.4g}"
+    """A table cell: ``-`` for a missing value, a name as it is, else 4 significant digits."""
+    return "-" if v is None else v if isinstance(v, str) else f"{v:.4g}"
 
 
 def table_markdown(table: dict[str, Any], head: str) -> str:
