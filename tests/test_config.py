@@ -60,3 +60,29 @@ def test_candidate_preset_is_its_base_plus_its_changes():
     base, cand = load_file(root / "ppo-MultiRoom-N12-S10.toml"), load_file(root / "ppo-MultiRoom-N12-S10-totalnorm.toml")
     changed = {k for k in cand if cand[k] != base.get(k)}
     assert changed == {"int_coef", "ext_coef", "bonus_norm", "separate_value", "value_epochs", "value_clip", "max_grad_norm"}
+
+
+def test_a_run_trains_whole_chunks_and_says_so(capsys, monkeypatch):
+    """``total_steps`` is trained as whole chunks of ``log_every`` updates (each chunk is one compiled
+    program), and the start line gives the steps the run will take when they differ from it."""
+    from jaxrl_gen import run
+    from jaxrl_gen.config import Config
+
+    small = Config(num_envs=32, num_steps=32, total_steps=8192, log_every=20)
+    assert (small.num_updates, small.updates_run) == (8, 20)
+    thesis = Config(num_envs=32, num_steps=100, total_steps=100_000_000, log_every=100)
+    assert (thesis.num_updates, thesis.updates_run) == (31_250, 31_300)
+    assert Config(num_envs=32, num_steps=32, total_steps=20 * 1024, log_every=20).updates_run == 20
+
+    class Started(Exception):
+        pass
+
+    def started(*args, **kwargs):
+        raise Started
+
+    monkeypatch.setattr("jaxrl_gen.launch.train_run", started)
+    cfg, args = resolve(["--num-envs", "32", "--num-steps", "32", "--total-steps", "8192"])
+    with pytest.raises(Started):
+        run._train(cfg, args, False)
+    err = capsys.readouterr().err
+    assert "20 updates, 20,480 env steps per seed (total_steps 8,192 as whole chunks of log_every=20 updates" in err

@@ -59,7 +59,7 @@ class Config:
     # sizes (static)
     num_envs: int = _f(32, "parallel training environments per run")
     num_steps: int = _f(32, "rollout length T per update")
-    total_steps: int = _f(500_000, "environment steps per run")
+    total_steps: int = _f(500_000, "environment steps per run (trained as whole chunks of log_every updates of num_envs x num_steps)")
     num_epochs: int = _f(4, "epochs over each rollout (policy phase for separate nets)")
     num_minibatches: int = _f(4, "minibatches per epoch")
     # levels (Procgen protocol)
@@ -151,6 +151,12 @@ class Config:
     @property
     def num_chunks(self) -> int:
         return math.ceil(self.num_updates / self.log_every)
+
+    @property
+    def updates_run(self) -> int:
+        """The updates a run trains: ``num_updates`` rounded up to whole chunks of ``log_every``, as every
+        chunk is one compiled program of that many updates (the linear lr schedule decays over these)."""
+        return self.num_chunks * self.log_every
 
     def to_dict(self) -> dict[str, Any]:
         return dataclasses.asdict(self)

@@ -159,9 +159,12 @@ def _train(cfg: Config, args: argparse.Namespace, sweep_resume: bool) -> int:
               f"(summarise with: python -m jaxrl_gen.report {out})")
         return 130 if res["interrupted"] else 0
 
+    steps = cfg.updates_run * cfg.batch_size
+    rounded = (f" (total_steps {cfg.total_steps:,} as whole chunks of log_every={cfg.log_every} updates of "
+               f"{cfg.batch_size:,} steps)" if steps != cfg.total_steps else "")
     print(f"[jaxrl_gen] {cfg.algo} on {cfg.env}: {cfg.num_seeds} seed(s) x {cfg.num_envs} envs x "
-          f"{cfg.num_steps} steps, {cfg.total_steps:,} env steps per seed, device {jax.devices()[0].device_kind}",
-          file=sys.stderr)
+          f"{cfg.num_steps} steps, {cfg.updates_run} updates, {steps:,} env steps per seed{rounded}, "
+          f"device {jax.devices()[0].device_kind}", file=sys.stderr)
     summary = train_run(cfg, args.resume or cfg.out or None, resume=bool(args.resume), progress=not args.no_progress)
     f = summary.final
     state = "interrupted (checkpoint written; continue with --resume)" if summary.interrupted else "done"

@@ -169,7 +169,7 @@ class Trainer:
         else:
             self.phases = (Phase("joint", self.net.groups, cfg.num_epochs),)
         self.transform = OBS_TRANSFORMS[cfg.obs_transform]
-        self.num_updates = cfg.num_chunks * cfg.log_every
+        self.num_updates = cfg.updates_run
         self.eval_steps = cfg.eval_steps or int(self.env_params.max_steps)
         self.chunk = jax.jit(self._chunk)
         self.train = jax.jit(self._train)
