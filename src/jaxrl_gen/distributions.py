@@ -49,8 +49,9 @@ class Categorical:
     def entropy(self) -> jax.Array:
         """``-sum p log p``, with ``0 log 0 = 0`` (and zero gradient there) for impossible actions.
 
-        The logits are normalised once more here, as distrax does: a no-op in exact arithmetic, it
-        keeps the gradients, and so whole training runs, bit for bit those of the distrax head."""
+        The logits are normalised once more here, as distrax does. In exact arithmetic that changes
+        nothing; in floats it keeps the gradients, and so whole training runs, bit for bit equal to
+        those made with the distrax head."""
         logp = jax.nn.log_softmax(self.logits, axis=-1)
         p = jnp.exp(logp)
         return -jnp.sum(jnp.where(p == 0, 0.0, logp) * p, axis=-1)
