@@ -431,7 +431,8 @@ def test_runs_table_of_a_multi_bonus_program_gives_each_bonus_its_mean():
     stats = A.run_stats(rows)
     assert stats["success_rate"] == {"mean": 1.5, "std": pytest.approx(np.std([0, 1, 2, 3]))}
     assert A.run_stats([{**rows[0], "mean_rooms_reached": None}])["mean_rooms_reached"] is None
-    by = {b: A.run_stats([row for row in rows if row["bonus"] == b]) for b in ("ride", "icm")}
+    by = A.run_stats_by_bonus(rows)
+    assert list(by) == ["ride", "icm"] and by["icm"]["success_rate"] == {"mean": 2.5, "std": 0.5}
     table = {"bonus": "ride+icm", "algo": "ppo", "env": "MultiRoom-N7-S4", "level": 0, "episodes": 2, "policy_seed": 0,
              "rooms_in_level": 7, "runs": rows, "mean_std": stats, "mean_std_by_bonus": by}
     md = A.runs_markdown(table)

@@ -338,7 +338,7 @@ def analyse_runs(run_dir: str | Path, runs: Sequence[int] | None = None, level: 
              "episodes": episodes, "policy_seed": seed, "rooms_in_level": s0["rooms_in_level"], "runs": rows,
              "mean_std": run_stats(rows)}
     if len(bonuses) > 1:  # the mean over all runs mixes methods: each bonus's own as well
-        table["mean_std_by_bonus"] = {b: run_stats([row for row in rows if row["bonus"] == b]) for b in bonuses}
+        table["mean_std_by_bonus"] = run_stats_by_bonus(rows)
     files = {"runs.json": out / "runs.json", "runs.md": out / "runs.md"}
     files["runs.json"].write_text(json.dumps(table, indent=2))
     files["runs.md"].write_text(runs_markdown(table))
@@ -367,6 +367,11 @@ def run_stats(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, float] | No
         v = np.asarray([row[k] for row in rows if row[k] is not None], float)
         stats[k] = {"mean": float(v.mean()), "std": float(v.std())} if v.size else None
     return stats
+
+
+def run_stats_by_bonus(rows: Sequence[dict[str, Any]]) -> dict[str, dict[str, dict[str, float] | None]]:
+    """:func:`run_stats` of each bonus's rows (by their ``bonus`` entry), in the order the bonuses first appear."""
+    return {b: run_stats([row for row in rows if row["bonus"] == b]) for b in dict.fromkeys(r["bonus"] for r in rows)}
 
 
 # ----------------------------------------------------------------------------- CLI
