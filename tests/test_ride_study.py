@@ -4,6 +4,7 @@ runs only, and, with checkpoints over the size a device file may come back with,
 import os
 import shutil
 import subprocess
+import sys
 import tarfile
 from pathlib import Path
 
@@ -77,6 +78,23 @@ def test_final_pack_leaves_out_delivered_tasks_until_their_runs_change(tmp_path)
     out = _pack(tmp_path, 0, 10**9, study, out_name="o4")
     assert {p.name for p in out.iterdir()} == {"gpu.txt", "logs.tgz", "runs_A.tgz"}
     assert _names(out / "runs_A.tgz") == {f"A-{m}/metrics.jsonl" for m in ("ride", "none", "count")}
+
+
+@pytest.mark.skipif(shutil.which("tar") is None or shutil.which("pgrep") is None, reason="needs tar and pgrep")
+def test_a_run_named_with_a_plus_counts_as_going_while_it_trains(tmp_path):
+    # "ride+icm" has a regex metacharacter: the run must still be seen training, so a final pack marks nothing
+    study = _study(tmp_path, "study")
+    _run(study, "A-ride+icm")
+    proc = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)", "jaxrl_gen.run", "--out",
+                             str(study / "runs" / "A-ride+icm")])
+    try:
+        _pack(tmp_path, 0, 10**9, study, final=True, out_name="o1")
+        out = _pack(tmp_path, 0, 10**9, study, out_name="o2")
+    finally:
+        proc.kill()
+        proc.wait()
+    assert {p.name for p in out.iterdir()} == {"gpu.txt", "logs.tgz", "runs_A.tgz"}
+    assert "A-ride+icm/metrics.jsonl" in _names(out / "runs_A.tgz")
 
 
 @pytest.mark.skipif(shutil.which("tar") is None, reason="needs tar")
