@@ -87,6 +87,19 @@ def test_config_file_and_cli_override(tmp_path):
     assert cfg.advantage == "vtrace"  # the algorithm's defaults sit under the file's options
 
 
+@pytest.mark.parametrize("flag", ["{fwd_coef = 0.2, inv_coef = 0.8}", '{"fwd_coef": 0.2, "inv_coef": 0.8}',
+                                  "fwd_coef=0.2,inv_coef=0.8"])
+def test_cli_tables_merge_onto_the_config_files(tmp_path, flag):
+    from jaxrl_gen.run import resolve
+
+    f = tmp_path / "c.toml"
+    f.write_text('bonus = "icm"\nint_coef = 0.1\ncoefs = { fwd_coef = 10.0, inv_coef = 0.1, int_lr = 0.0001 }\n')
+    cfg, _ = resolve(["--config", str(f), "--coefs", flag])  # the help's TOML form, JSON, or key=value
+    assert cfg.coefs == {"fwd_coef": 0.2, "inv_coef": 0.8, "int_lr": 0.0001}  # the file's int_lr is kept
+    with pytest.raises(ConfigError, match="cannot read '{fwd_coef = }' as dict"):
+        resolve(["--config", str(f), "--coefs", "{fwd_coef = }"])
+
+
 def _rows(path):
     return [json.loads(l) for l in (Path(path) / "metrics.jsonl").read_text().splitlines()]
 

@@ -123,7 +123,7 @@ class Config:
                               traced=True)
     ext_coef: float = _f(1.0, "extrinsic reward coefficient (0 = exploration only)", traced=True)
     int_coef: float = _f(0.0, "intrinsic reward coefficient", traced=True)
-    coefs: dict = _f({}, "algorithm-specific traced coefficients, e.g. {aug_coef = 0.1}")
+    coefs: dict = _f({}, "algorithm-specific traced coefficients, e.g. {aug_coef = 0.1} or aug_coef=0.1")
     # exploration (static; see jaxrl_gen.algos.exploration)
     bonus: str = _f("none", "exploration bonus (intrinsic reward, scaled by int_coef); several joined by '+' "
                     "(e.g. ride+icm) share one program, coefs.bonus_pick (0, 1, ...) choosing each run's "
@@ -208,7 +208,7 @@ def coerce(name: str, value: Any) -> Any:
                     raise ValueError(value)
                 return low in ("true", "1", "yes")
             if isinstance(default, (dict, list)):
-                return json.loads(value) if value.strip()[:1] in "{[" else _kv_dict(value)
+                return _read_collection(value)
             return type(default)(float(value)) if isinstance(default, int) else type(default)(value)
         except (ValueError, json.JSONDecodeError) as e:
             raise ConfigError(f"option {name!r}: cannot read {value!r} as {type(default).__name__}") from e
@@ -225,6 +225,23 @@ def coerce(name: str, value: Any) -> Any:
     if isinstance(default, str) and not isinstance(value, str):
         raise ConfigError(f"option {name!r} must be a string, got {value!r}")
     return value
+
+
+def _read_collection(text: str) -> Any:
+    """A dict or list from the command line: JSON, a TOML inline table or array (``{aug_coef = 0.1}``, as in a
+    config file), or ``key=value,key2=value2``."""
+    s = text.strip()
+    if not s.startswith(("{", "[")):
+        return _kv_dict(s)
+    try:
+        return json.loads(s)
+    except json.JSONDecodeError:
+        import tomllib
+
+        try:
+            return tomllib.loads(f"v = {s}")["v"]
+        except tomllib.TOMLDecodeError as e:
+            raise ValueError(text) from e
 
 
 def _kv_dict(text: str) -> dict[str, Any]:
@@ -296,7 +313,12 @@ def load_file(path: str | Path, _chain: tuple[Path, ...] = ()) -> dict[str, Any]
 
 
 def build(options: dict[str, Any], base: Config | None = None) -> Config:
-    """Apply ``options`` to ``base`` (default: the defaults), coercing and validating each."""
+    """Apply ``options`` to ``base`` (default: the defaults), coercing and validating each. A table (``coefs``,
+    ``env_options``) merges key by key onto the base's, as a config file's does onto its ``base`` file's, so
+    ``--coefs fwd_coef=0.2`` changes that coefficient and keeps the preset's others."""
     cfg = base or Config()
-    kw = {k.replace("-", "_"): v for k, v in options.items()}
-    return cfg.replace(**{k: coerce(k, v) for k, v in kw.items()})
+    kw = {k: coerce(k, v) for k, v in ((k.replace("-", "_"), v) for k, v in options.items())}
+    for k, v in kw.items():
+        if isinstance(v, dict) and isinstance(getattr(cfg, k), dict):
+            kw[k] = {**getattr(cfg, k), **v}
+    return cfg.replace(**kw)
