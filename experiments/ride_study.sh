@@ -43,11 +43,10 @@ if [ ! -d "$S/src" ]; then
     done" >> "$S/progress.log" 2>&1 < /dev/null &
 fi
 export PYTHONPATH=$S/site:$S/src PYTHONUNBUFFERED=1 XLA_PYTHON_CLIENT_PREALLOCATE=false
-runs() { pgrep -fc "jaxrl_gen.run .*$S/runs/"; }
-training() {  # a process trains into run directory $1 (its name escaped: a method such as ride+icm has a + in it)
-  local re; re=$(printf '%s' "$1" | sed 's/[][\\.*^$+?(){}|]/\\&/g')
-  pgrep -f "jaxrl_gen.run .*$re( |$)" > /dev/null
-}
+esc() { printf '%s' "$1" | sed 's/[][\\.*^$+?(){}|]/\\&/g'; }  # a path as a pgrep regex (ride+icm has a +)
+S_RE=$(esc "$S")
+runs() { pgrep -fc "jaxrl_gen.run .*$S_RE/runs/"; }
+training() { pgrep -f "jaxrl_gen.run .*$(esc "$1")( |$)" > /dev/null; }  # a process trains into run directory $1
 unfinished() {  # a run directory with a checkpoint short of its budget, and no process training into it
   [ -f "$1/checkpoint/meta.json" ] && ! training "$1" && python3 -c "
 import sys; from jaxrl_gen.rundir import RunDir; sys.exit(RunDir(sys.argv[1]).finished())" "$1"

@@ -317,8 +317,9 @@ def build(options: dict[str, Any], base: Config | None = None) -> Config:
     ``env_options``) merges key by key onto the base's, as a config file's does onto its ``base`` file's, so
     ``--coefs fwd_coef=0.2`` changes that coefficient and keeps the preset's others."""
     cfg = base or Config()
-    kw = {k: coerce(k, v) for k, v in ((k.replace("-", "_"), v) for k, v in options.items())}
-    for k, v in kw.items():
-        if isinstance(v, dict) and isinstance(getattr(cfg, k), dict):
-            kw[k] = {**getattr(cfg, k), **v}
+    kw: dict[str, Any] = {}
+    for name, value in options.items():
+        k = name.replace("-", "_")
+        v, cur = coerce(k, value), getattr(cfg, k)
+        kw[k] = _merge(cur, v) if isinstance(v, dict) and isinstance(cur, dict) else v
     return cfg.replace(**kw)
