@@ -224,6 +224,28 @@ def test_bonus_has_no_gradient_into_its_models(minigrid_batch):
 
 
 @pytest.mark.xdist_group("minigrid_batch")
+def test_bonus_models_start_from_the_original_codes_orthogonal_initialisers(minigrid_batch):
+    """As ``src/models.py`` of the RIDE code: orthogonal weights, gain sqrt(2) (ReLU's) for the embedding's
+    convolutions and the forward and inverse models' hidden layers, gain 1 for their outputs, zero biases.
+    The scale matters: RIDE's reward is the embedding's step size, and flax's default (LeCun normal) starts
+    the embedding about half as large."""
+    env, params, traj = minigrid_batch
+    for kind in ("ride", "rnd"):
+        _, st = _module(kind, env, params, traj["raw_obs"])
+        p = st["params"]
+        layers = [(p["predictor" if kind == "rnd" else "embed"]["params"][f"Conv_{i}"], 2.0) for i in range(3)]
+        if kind == "ride":
+            for model in ("forward", "inverse"):
+                # the hidden layer is the 256-wide one (flax names the output layer Dense_0: built first)
+                layers += [(d, 2.0 if d["kernel"].shape[-1] == 256 else 1.0) for d in p[model]["params"].values()]
+        for layer, gain_sq in layers:
+            w = np.asarray(layer["kernel"]).reshape(-1, layer["kernel"].shape[-1])
+            gram = w.T @ w if w.shape[0] >= w.shape[1] else w @ w.T
+            np.testing.assert_allclose(gram, gain_sq * np.eye(len(gram)), atol=1e-4)
+            assert not np.asarray(layer["bias"]).any()
+
+
+@pytest.mark.xdist_group("minigrid_batch")
 def test_on_step_keys_on_the_final_state_of_finished_episodes(minigrid_batch):
     env, params, _ = minigrid_batch
     m = X.ExplorationBonus("ride", env, params)

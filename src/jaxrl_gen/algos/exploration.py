@@ -167,6 +167,12 @@ def global_visit(table: dict[str, jax.Array], keys: jax.Array,
 
 
 # ------------------------------------------------------------------------- networks
+#: the original's initialisers (``src/models.py``): orthogonal weights with ReLU's gain sqrt(2) for the
+#: convolutions and hidden layers, gain 1 for the output layers; biases zero (flax's default)
+_HIDDEN_INIT = nn.initializers.orthogonal(np.sqrt(2))
+_OUT_INIT = nn.initializers.orthogonal(1.0)
+
+
 class StateEmbedding(nn.Module):
     """RIDE's MiniGrid state embedding: obs / 255, 3 x [conv 3x3 stride 2 pad 1, ELU], 32-32-128
     channels (7x7 -> 1x1), flattened (128-d for MiniGrid's view)."""
@@ -179,7 +185,7 @@ class StateEmbedding(nn.Module):
         if x.ndim == 2:
             x = x[..., None, None]
         for i, c in enumerate(self.channels):
-            x = nn.elu(StridedConv3x3(c, name=f"Conv_{i}")(x))
+            x = nn.elu(StridedConv3x3(c, _HIDDEN_INIT, name=f"Conv_{i}")(x))
         return x.reshape((x.shape[0], -1))
 
 
@@ -192,7 +198,7 @@ class ForwardModel(nn.Module):
     @nn.compact
     def __call__(self, phi: jax.Array, action: jax.Array) -> jax.Array:
         x = jnp.concatenate([phi, jax.nn.one_hot(action, self.num_actions)], -1)
-        return nn.Dense(self.dim)(nn.relu(nn.Dense(256)(x)))
+        return nn.Dense(self.dim, kernel_init=_OUT_INIT)(nn.relu(nn.Dense(256, kernel_init=_HIDDEN_INIT)(x)))
 
 
 class InverseModel(nn.Module):
@@ -202,7 +208,8 @@ class InverseModel(nn.Module):
 
     @nn.compact
     def __call__(self, phi: jax.Array, phi_next: jax.Array) -> jax.Array:
-        return nn.Dense(self.num_actions)(nn.relu(nn.Dense(256)(jnp.concatenate([phi, phi_next], -1))))
+        x = jnp.concatenate([phi, phi_next], -1)
+        return nn.Dense(self.num_actions, kernel_init=_OUT_INIT)(nn.relu(nn.Dense(256, kernel_init=_HIDDEN_INIT)(x)))
 
 
 def _flat(x: jax.Array) -> jax.Array:
