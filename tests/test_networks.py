@@ -1,5 +1,7 @@
 """Networks: the stacked recurrent core (``rnn_layers``) and the RIDE MiniGrid policy net."""
 
+from pathlib import Path
+
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
@@ -11,7 +13,14 @@ from jaxrl_gen.algos.core import Trainer, batch_hparams, run_keys
 from jaxrl_gen.algos.registry import validate
 from jaxrl_gen.config import ConfigError, build
 from jaxrl_gen.envs.spaces import Discrete
-from jaxrl_gen.networks import ActorCritic, NetConfig, Recurrent, StridedConv3x3, zero_carry
+from jaxrl_gen.networks import (
+    ActorCritic,
+    NetConfig,
+    Recurrent,
+    StridedConv3x3,
+    zero_carry,
+)
+from jaxrl_gen.run import resolve
 
 leaves = jax.tree_util.tree_leaves
 shapes = lambda tree: jax.tree_util.tree_map(lambda x: x.shape, tree)
@@ -298,3 +307,19 @@ def test_explore_bench_times_training_and_acting(tmp_path):
     assert [r["task"].split(" ", 1)[1] for r in rows] == ["ppo+count x1", "ppo+count acting only", "ppo+none x1",
                                                          "env alone"]
     assert all(r["steps_per_s"] > 0 for r in rows)
+
+
+@pytest.mark.parametrize("gain", [0.01, 1.0])
+def test_policy_head_starts_orthogonal_with_the_configured_gain(gain):
+    """``policy_init``: 0.01 (default) starts the policy near uniform; 1 is the RIDE code's policy layer."""
+    net = _net(policy_init=gain)
+    w = np.asarray(net.init(jax.random.PRNGKey(0), OBS)["agent"]["params"]["PolicyHead_0"]["Dense_0"]["kernel"])
+    np.testing.assert_allclose(w.T @ w, gain**2 * np.eye(w.shape[1]), atol=1e-5 * max(gain**2, 1e-2))
+    with pytest.raises(ConfigError, match="policy_init"):
+        validate(tiny(policy_init=0.0))
+
+
+def test_the_thesis_impala_learner_starts_its_policy_as_the_ride_code():
+    root = Path(__file__).parent.parent / "experiments" / "ride"
+    for name in ("learner-impala.toml", "MultiRoom-N12-S10.toml", "MultiRoom-N7-S4-icm-own.toml"):
+        assert resolve(["--config", str(root / name)])[0].policy_init == 1.0, name

@@ -78,6 +78,8 @@ class Config:
     cell: str = _f("none", "recurrent core; its carry resets at episode starts", choices=("none", "lstm", "gru"))
     rnn_size: int = _f(128, "recurrent core width")
     rnn_layers: int = _f(1, "stacked recurrent layers")
+    policy_init: float = _f(0.01, "gain of the policy head's orthogonal initialiser: 0.01 starts near uniform (the PPO "
+                            "codes'), 1 as the RIDE code's policy layer (its LSTM's output, orthogonal gain 1)")
     separate_value: bool = _f(False, "separate policy and value networks with their own optimisers")
     value_epochs: int = _f(1, "value-phase epochs (separate_value only)")
     value_every: int = _f(1, "run the value phase every N updates (separate_value only)")

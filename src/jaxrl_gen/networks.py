@@ -258,10 +258,11 @@ def zero_carry(cell: str, batch: int, size: int, layers: int = 1) -> Any:
 class PolicyHead(nn.Module):
     num_outputs: int
     continuous: bool
+    init_scale: float = 0.01
 
     @nn.compact
     def __call__(self, h):
-        out = nn.Dense(self.num_outputs, kernel_init=_ortho(0.01))(h)
+        out = nn.Dense(self.num_outputs, kernel_init=_ortho(self.init_scale))(h)
         if self.continuous:
             log_std = self.param("log_std", nn.initializers.zeros, (self.num_outputs,))
             return (out, jnp.broadcast_to(log_std, out.shape))
@@ -279,6 +280,7 @@ class Body(nn.Module):
     policy: bool = True
     value: bool = True
     rnn_layers: int = 1
+    policy_init: float = 0.01
 
     @nn.compact
     def __call__(self, carry, obs, reset, sequence: bool = False):
@@ -297,7 +299,7 @@ class Body(nn.Module):
             scanned = nn.scan(Recurrent, variable_broadcast="params", split_rngs={"params": False})
             core = scanned if sequence else Recurrent
             carry, h = core(self.cell, self.rnn_size, self.rnn_layers, name="Recurrent_0")(carry, h, reset)
-        pi = PolicyHead(self.num_outputs, self.continuous)(h) if self.policy else None
+        pi = PolicyHead(self.num_outputs, self.continuous, self.policy_init)(h) if self.policy else None
         v = nn.Dense(1, kernel_init=_ortho(1.0))(h)[..., 0] if self.value else None
         return carry, pi, v, h
 
@@ -312,6 +314,7 @@ class NetConfig:
     separate: bool = False
     obs_scale: float | None = None
     rnn_layers: int = 1  # stacked recurrent layers (last, so positional construction keeps working)
+    policy_init: float = 0.01  # the policy head's orthogonal gain
 
 
 class ActorCritic:
@@ -328,7 +331,7 @@ class ActorCritic:
         self.action_space = action_space
         mk = lambda **kw: Body(
             make_torso(cfg.torso, cfg.hidden, cfg.activation, cfg.obs_scale), cfg.cell, cfg.rnn_size,
-            self.num_outputs, self.continuous, rnn_layers=cfg.rnn_layers, **kw,
+            self.num_outputs, self.continuous, rnn_layers=cfg.rnn_layers, policy_init=cfg.policy_init, **kw,
         )
         if cfg.separate:
             self.modules = {"policy": mk(value=False), "value": mk(policy=False)}

@@ -101,6 +101,8 @@ def validate(cfg: Config) -> None:
                           f"advantage={cfg.advantage!r})")
     if not cfg.adv_center and not cfg.norm_adv:
         raise ConfigError("adv_center=false chooses how norm_adv normalises; set norm_adv=true with it")
+    if cfg.policy_init <= 0:
+        raise ConfigError(f"option 'policy_init' must be > 0 (the policy head's initial gain), got {cfg.policy_init}")
     if cfg.eval_steps < 0:
         raise ConfigError(f"option 'eval_steps' must be >= 0, got {cfg.eval_steps}")
     if any(h < 1 for h in cfg.hidden):
