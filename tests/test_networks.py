@@ -13,13 +13,7 @@ from jaxrl_gen.algos.core import Trainer, batch_hparams, run_keys
 from jaxrl_gen.algos.registry import validate
 from jaxrl_gen.config import ConfigError, build
 from jaxrl_gen.envs.spaces import Discrete
-from jaxrl_gen.networks import (
-    ActorCritic,
-    NetConfig,
-    Recurrent,
-    StridedConv3x3,
-    zero_carry,
-)
+from jaxrl_gen.networks import ActorCritic, NetConfig, Recurrent, StridedConv3x3, zero_carry
 from jaxrl_gen.run import resolve
 
 leaves = jax.tree_util.tree_leaves
