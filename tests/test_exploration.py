@@ -224,6 +224,39 @@ def test_bonus_has_no_gradient_into_its_models(minigrid_batch):
 
 
 @pytest.mark.xdist_group("minigrid_batch")
+def test_fwd_target_grad_scales_only_the_forward_losss_gradient_through_its_target(minigrid_batch):
+    """``fwd_target_grad`` 0 stops the forward loss's gradient into the embedding through ``phi(s')``, and only
+    that: the loss's value, its gradient into the forward model, and its gradient through ``phi(s)`` stay."""
+    env, params, traj = minigrid_batch
+    m, st = _module("ride", env, params, traj["raw_obs"])
+    tr = {**traj, "intrinsic": {}}
+    emb = lambda q, o: X.StateEmbedding().apply(q, o[:, 0])
+
+    def by_hand(p, stop):
+        phi, nxt = emb(p["embed"], traj["raw_obs"]), emb(p["embed"], traj["next_obs"])
+        pred = X.ForwardModel(phi.shape[-1], 7).apply(p["forward"], phi, traj["action"][:, 0])
+        return jnp.linalg.norm(pred - (jax.lax.stop_gradient(nxt) if stop else nxt), axis=-1).sum()
+
+    def ours(p, g):
+        hp = types.SimpleNamespace(coefs={"inv_coef": jnp.float32(0.0), "fwd_coef": jnp.float32(1.0),
+                                          "fwd_target_grad": jnp.float32(g)})
+        return m.losses(p, st, tr, hp)[0]
+
+    grad = jax.jit(jax.value_and_grad(ours), static_argnums=1)
+    ref = jax.jit(jax.value_and_grad(by_hand), static_argnums=1)
+    for g, stop in ((1.0, False), (0.0, True)):
+        (v, dg), (v_ref, dg_ref) = grad(st["params"], g), ref(st["params"], stop)
+        np.testing.assert_allclose(float(v), float(v_ref), rtol=1e-5)
+        for a, b in zip(jax.tree_util.tree_leaves(dg), jax.tree_util.tree_leaves(dg_ref)):
+            np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-4, atol=1e-7)
+    # the two settings differ in the embedding's gradient, and only there
+    (_, d1), (_, d0) = grad(st["params"], 1.0), grad(st["params"], 0.0)
+    diff = jax.tree_util.tree_map(lambda a, b: float(jnp.abs(a - b).max()), d1, d0)
+    assert max(jax.tree_util.tree_leaves(diff["embed"])) > 1e-4
+    assert max(jax.tree_util.tree_leaves(diff["forward"])) == 0.0
+
+
+@pytest.mark.xdist_group("minigrid_batch")
 def test_bonus_models_start_from_the_original_codes_orthogonal_initialisers(minigrid_batch):
     """As ``src/models.py`` of the RIDE code: orthogonal weights, gain sqrt(2) (ReLU's) for the embedding's
     convolutions and the forward and inverse models' hidden layers, gain 1 for their outputs, zero biases.

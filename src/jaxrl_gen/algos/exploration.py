@@ -34,7 +34,10 @@ different state). Every module also logs ``<bonus>/episodic_factor``, the mean `
 per step, and RIDE ``ride/impact``, the mean ``||phi(s') - phi(s)||``, the two factors of its reward.
 
 Traced coefficients (``--coefs``): ``fwd_coef``, ``inv_coef``, ``rnd_coef``, ``int_lr`` (1e-4),
-``int_max_grad_norm`` (40). Several bonuses can share one program (``bonus = "ride+icm"``: one module each,
+``int_max_grad_norm`` (40), and ``fwd_target_grad`` (1): the share of the forward loss's gradient that reaches the
+embedding through its target ``phi(s')``. The original's is 1; 0 stops that gradient (the loss and its gradient
+through ``phi(s)`` and the forward model are unchanged), which removes the forward loss's direct pull towards an
+embedding that does not move, so RIDE's impact cannot shrink by that path; not the original's, a diagnostic. Several bonuses can share one program (``bonus = "ride+icm"``: one module each,
 the traced ``bonus_pick`` choosing the reward each run learns from and ``int_coef_NAME`` its scale; see
 ``Trainer._bonus_pick``). Deliberate difference from the original: at an episode's end ``s'``
 is the true final state, not the next episode's first frame (the original's actors auto-reset
@@ -66,7 +69,8 @@ METHODS: dict[str, dict[str, Any]] = {
     "no_episodic_counts": {"bonus": "no_episodic_counts"},
     "no_entropy_no_episodic_counts": {"bonus": "no_episodic_counts", "ent_coef": 0.0},
 }
-DEFAULT_COEFS = {"fwd_coef": 10.0, "inv_coef": 0.1, "rnd_coef": 0.1, "int_lr": 1e-4, "int_max_grad_norm": 40.0}
+DEFAULT_COEFS = {"fwd_coef": 10.0, "inv_coef": 0.1, "rnd_coef": 0.1, "int_lr": 1e-4, "int_max_grad_norm": 40.0,
+                 "fwd_target_grad": 1.0}
 #: MiniGrid's action names (Tables 5.1 and 5.2 report the bonus per action)
 ACTION_NAMES = ("left", "right", "forward", "pickup", "drop", "toggle", "done")
 _EMBED = ("ride", "icm", "no_episodic_counts")
@@ -324,7 +328,9 @@ class ExplorationBonus(IntrinsicReward):
         phi, phi_next = self._phi(params, _flat(traj["raw_obs"])), self._phi(params, nxt)
         dim = phi.shape[-1]
         pred = ForwardModel(dim, self.num_actions).apply(params["forward"], phi, action)
-        fwd = per_t(jnp.linalg.norm(pred - phi_next, axis=-1))
+        g = _coef(hp, "fwd_target_grad")
+        target = phi_next - (1.0 - g) * (phi_next - jax.lax.stop_gradient(phi_next))  # value phi', gradient g
+        fwd = per_t(jnp.linalg.norm(pred - target, axis=-1))
         logits = InverseModel(self.num_actions).apply(params["inverse"], phi, phi_next)
         inv = per_t(optax.softmax_cross_entropy_with_integer_labels(logits, action))
         acc = (jnp.argmax(logits, -1) == action).mean()
