@@ -317,3 +317,41 @@ def test_the_thesis_impala_learner_starts_its_policy_as_the_ride_code():
     root = Path(__file__).parent.parent / "experiments" / "ride"
     for name in ("learner-impala.toml", "MultiRoom-N12-S10.toml", "MultiRoom-N7-S4-icm-own.toml"):
         assert resolve(["--config", str(root / name)])[0].policy_init == 1.0, name
+
+
+@pytest.mark.parametrize("init", ["flax", "torch"])
+def test_lstm_initialisers_are_flaxs_or_pytorchs_in_both_unroll_paths(init):
+    """``rnn_init``: flax's cell (LeCun normal inputs, orthogonal recurrent kernels, zero biases) or PyTorch's
+    ``nn.LSTM`` as the RIDE code's (every weight U(-1/sqrt(H), 1/sqrt(H)), each bias the sum of two such draws).
+    The one-step and the sequence paths make the same parameters from the same key."""
+    size, d = 64, 32
+    core = Recurrent("lstm", size, 2, initialisers=init)
+    carry = zero_carry("lstm", 3, size, 2)
+    x = jnp.ones((5, 3, d))
+    seq = core.init(jax.random.PRNGKey(1), carry, x, jnp.zeros((5, 3), bool), sequence=True)
+    step = core.init(jax.random.PRNGKey(1), carry, x[0], jnp.zeros(3, bool))
+    for a, b in zip(jax.tree_util.tree_leaves(seq), jax.tree_util.tree_leaves(step)):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    k = 1 / np.sqrt(size)
+    for layer in seq["params"].values():
+        for gate in "ifgo":
+            w_in, rec = np.asarray(layer[f"i{gate}"]["kernel"]), layer[f"h{gate}"]
+            w_rec, bias = np.asarray(rec["kernel"]), np.asarray(rec["bias"])
+            if init == "flax":
+                np.testing.assert_allclose(w_rec.T @ w_rec, np.eye(size), atol=1e-5)
+                assert not bias.any()
+                np.testing.assert_allclose(w_in.std(), 1 / np.sqrt(w_in.shape[0]), rtol=0.1)
+            else:
+                for w in (w_in, w_rec):
+                    assert np.abs(w).max() <= k
+                    np.testing.assert_allclose(w.std(), k / np.sqrt(3), rtol=0.1)
+                assert np.abs(bias).max() <= 2 * k and np.abs(bias).max() > k / 2
+                np.testing.assert_allclose(bias.std(), k * np.sqrt(2 / 3), rtol=0.3)
+
+
+def test_rnn_init_is_validated_before_any_compile():
+    with pytest.raises(ConfigError, match="flax, torch"):
+        validate(tiny(rnn_init="pytorch"))
+    with pytest.raises(ConfigError, match="rnn_init"):
+        validate(tiny(rnn_init="torch"))
+    validate(tiny(rnn_init="torch", cell="lstm", rnn_size=8))

@@ -21,6 +21,8 @@ from flax import struct
 
 #: exploration bonuses (:mod:`jaxrl_gen.algos.exploration`); "none" = no intrinsic reward
 BONUSES = ("none", "ride", "count", "rnd", "icm", "only_episodic_counts", "no_episodic_counts")
+#: initialisers of the LSTM core (``rnn_init``): flax's defaults, or PyTorch's ``nn.LSTM`` (the original codes')
+RNN_INITS = ("flax", "torch")
 
 
 def bonus_parts(bonus: str) -> tuple[str, ...]:
@@ -80,6 +82,9 @@ class Config:
     rnn_layers: int = _f(1, "stacked recurrent layers")
     policy_init: float = _f(0.01, "gain of the policy head's orthogonal initialiser: 0.01 starts near uniform (the PPO "
                             "codes'), 1 as the RIDE code's policy layer (its LSTM's output, orthogonal gain 1)")
+    rnn_init: str = _f("flax", "LSTM initialisers: flax's cell (LeCun normal input kernels, orthogonal recurrent kernels, "
+                       "zero biases) or PyTorch's nn.LSTM, as the RIDE code's (every weight U(-1/sqrt(H), 1/sqrt(H)) "
+                       "for width H, each gate's bias the sum of two such draws, b_ih + b_hh)", choices=RNN_INITS)
     separate_value: bool = _f(False, "separate policy and value networks with their own optimisers")
     value_epochs: int = _f(1, "value-phase epochs (separate_value only)")
     value_every: int = _f(1, "run the value phase every N updates (separate_value only)")

@@ -24,6 +24,7 @@ import numpy as np
 from flax import struct
 from flax.linen.recurrent import DenseParams
 
+from jaxrl_gen.config import RNN_INITS
 from jaxrl_gen.distributions import Categorical, DiagGaussian, Distribution
 from jaxrl_gen.envs.spaces import Box, Discrete
 
@@ -135,6 +136,31 @@ def make_torso(name: str, hidden: Sequence[int], activation: str, obs_scale: flo
     raise ValueError(f"unknown torso {name!r}; valid: {', '.join(TORSOS)}")
 
 
+def _torch_uniform(key: jax.Array, shape: Sequence[int], dtype: Any = jnp.float32) -> jax.Array:
+    """PyTorch's ``nn.LSTM`` weight draw: U(-1/sqrt(H), 1/sqrt(H)) for width ``H`` (the last axis here)."""
+    k = 1.0 / np.sqrt(shape[-1])
+    return jax.random.uniform(key, shape, dtype, -k, k)
+
+
+def _torch_bias(key: jax.Array, shape: Sequence[int], dtype: Any = jnp.float32) -> jax.Array:
+    """PyTorch's LSTM has two biases per gate (``b_ih``, ``b_hh``), each drawn as its weights; flax's cell has one,
+    which enters the gates as their sum does, so it starts as the sum of two such draws."""
+    k1, k2 = jax.random.split(key)
+    return _torch_uniform(k1, shape, dtype) + _torch_uniform(k2, shape, dtype)
+
+
+def lstm_initialisers(kind: str) -> dict[str, Callable]:
+    """The LSTM cell's ``kernel_init``, ``recurrent_kernel_init`` and ``bias_init`` for ``rnn_init``: flax's
+    ``OptimizedLSTMCell`` defaults, or PyTorch's ``nn.LSTM`` (the RIDE code's policy core)."""
+    if kind not in RNN_INITS:
+        raise ValueError(f"unknown rnn_init {kind!r}; valid: {', '.join(RNN_INITS)}")
+    cell = nn.OptimizedLSTMCell
+    if kind == "flax":
+        return {"kernel_init": cell.kernel_init, "recurrent_kernel_init": cell.recurrent_kernel_init,
+                "bias_init": cell.bias_init}
+    return {"kernel_init": _torch_uniform, "recurrent_kernel_init": _torch_uniform, "bias_init": _torch_bias}
+
+
 class Recurrent(nn.Module):
     """``layers`` stacked LSTM/GRU cells of width ``size`` (layer i feeds its output to layer
     i + 1); every layer's carry is zeroed where ``reset`` is true.
@@ -147,6 +173,7 @@ class Recurrent(nn.Module):
     size: int
     layers: int = 1
     own_backward: bool = True  # the unroll's gradient by _lstm_scan_bwd; False: autodiff of the scan (benchmarks)
+    initialisers: str = "flax"  # the LSTM's: see lstm_initialisers (``init`` is flax's method)
 
     @nn.compact
     def __call__(self, carry, x, reset, sequence: bool = False):
@@ -162,12 +189,18 @@ class Recurrent(nn.Module):
             scan = _lstm_scan if self.own_backward else lambda *a: _lstm_scan_fwd(*a)[0]
             new = []
             for i, layer_carry in enumerate(carry if self.layers > 1 else (carry,)):
-                w_in, w_rec, bias = _LSTMParams(self.size, name=f"OptimizedLSTMCell_{i}")(x, layer_carry[1])
+                params = _LSTMParams(self.size, self.initialisers, name=f"OptimizedLSTMCell_{i}")
+                w_in, w_rec, bias = params(x, layer_carry[1])
                 layer_carry, x = scan(layer_carry, x @ w_in, reset, w_rec, bias)
                 new.append(layer_carry)
             return (tuple(new) if self.layers > 1 else new[0]), x
         carry = jax.tree_util.tree_map(lambda c: jnp.where(reset[:, None], 0.0, c), carry)
-        cls = nn.OptimizedLSTMCell if self.cell == "lstm" else nn.GRUCell
+        if self.cell == "lstm":
+            cls = lambda size: nn.OptimizedLSTMCell(size, **lstm_initialisers(self.initialisers))
+        elif self.initialisers != "flax":
+            raise ValueError(f"rnn_init={self.initialisers!r} is the LSTM's; a GRU takes flax's initialisers")
+        else:
+            cls = nn.GRUCell
         if self.layers == 1:
             return cls(self.size)(carry, x)
         new = []
@@ -179,18 +212,19 @@ class Recurrent(nn.Module):
 
 class _LSTMParams(nn.Module):
     """The parameters of one ``nn.OptimizedLSTMCell``, made as that cell makes them (flax's ``DenseParams``, with the
-    cell's names and initialisers), fused as it fuses them: input kernel ``[d, 4H]``, recurrent kernel ``[H, 4H]``
-    and bias ``[4H]``, gates in order i, f, g, o. ``x`` and ``h`` only give the widths."""
+    cell's names and the initialisers of ``initialisers``), fused as it fuses them: input kernel ``[d, 4H]``, recurrent
+    kernel ``[H, 4H]`` and bias ``[4H]``, gates in order i, f, g, o. ``x`` and ``h`` only give the widths."""
 
     features: int
+    initialisers: str = "flax"
 
     @nn.compact
     def __call__(self, x: jax.Array, h: jax.Array) -> tuple[jax.Array, jax.Array, jax.Array]:
-        cell = nn.OptimizedLSTMCell
-        w_in = [DenseParams(self.features, use_bias=False, kernel_init=cell.kernel_init, bias_init=cell.bias_init,
+        ini = lstm_initialisers(self.initialisers)
+        w_in = [DenseParams(self.features, use_bias=False, kernel_init=ini["kernel_init"], bias_init=ini["bias_init"],
                             name=f"i{g}")(x)[0] for g in "ifgo"]
-        rec = [DenseParams(self.features, use_bias=True, kernel_init=cell.recurrent_kernel_init,
-                           bias_init=cell.bias_init, name=f"h{g}")(h) for g in "ifgo"]
+        rec = [DenseParams(self.features, use_bias=True, kernel_init=ini["recurrent_kernel_init"],
+                           bias_init=ini["bias_init"], name=f"h{g}")(h) for g in "ifgo"]
         return (jnp.concatenate(w_in, -1), jnp.concatenate([k for k, _ in rec], -1),
                 jnp.concatenate([b for _, b in rec], -1))
 
@@ -281,6 +315,7 @@ class Body(nn.Module):
     value: bool = True
     rnn_layers: int = 1
     policy_init: float = 0.01
+    rnn_init: str = "flax"
 
     @nn.compact
     def __call__(self, carry, obs, reset, sequence: bool = False):
@@ -294,11 +329,13 @@ class Body(nn.Module):
         else:
             h = self.torso(obs)
         if self.cell == "lstm":
-            carry, h = Recurrent(self.cell, self.rnn_size, self.rnn_layers, name="Recurrent_0")(carry, h, reset, sequence)
+            carry, h = Recurrent(self.cell, self.rnn_size, self.rnn_layers, initialisers=self.rnn_init,
+                                 name="Recurrent_0")(carry, h, reset, sequence)
         elif self.cell != "none":
             scanned = nn.scan(Recurrent, variable_broadcast="params", split_rngs={"params": False})
             core = scanned if sequence else Recurrent
-            carry, h = core(self.cell, self.rnn_size, self.rnn_layers, name="Recurrent_0")(carry, h, reset)
+            carry, h = core(self.cell, self.rnn_size, self.rnn_layers, initialisers=self.rnn_init, name="Recurrent_0")(
+                carry, h, reset)
         pi = PolicyHead(self.num_outputs, self.continuous, self.policy_init)(h) if self.policy else None
         v = nn.Dense(1, kernel_init=_ortho(1.0))(h)[..., 0] if self.value else None
         return carry, pi, v, h
@@ -315,6 +352,7 @@ class NetConfig:
     obs_scale: float | None = None
     rnn_layers: int = 1  # stacked recurrent layers (last, so positional construction keeps working)
     policy_init: float = 0.01  # the policy head's orthogonal gain
+    rnn_init: str = "flax"  # the LSTM's initialisers (lstm_initialisers)
 
 
 class ActorCritic:
@@ -331,7 +369,8 @@ class ActorCritic:
         self.action_space = action_space
         mk = lambda **kw: Body(
             make_torso(cfg.torso, cfg.hidden, cfg.activation, cfg.obs_scale), cfg.cell, cfg.rnn_size,
-            self.num_outputs, self.continuous, rnn_layers=cfg.rnn_layers, policy_init=cfg.policy_init, **kw,
+            self.num_outputs, self.continuous, rnn_layers=cfg.rnn_layers, policy_init=cfg.policy_init,
+            rnn_init=cfg.rnn_init, **kw,
         )
         if cfg.separate:
             self.modules = {"policy": mk(value=False), "value": mk(policy=False)}

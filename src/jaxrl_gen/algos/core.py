@@ -158,7 +158,7 @@ class Trainer:
         self.obs_space = self.env.observation_space(self.env_params)
         self.net = ActorCritic(
             NetConfig(cfg.torso, tuple(cfg.hidden), cfg.activation, cfg.cell, cfg.rnn_size, cfg.separate_value,
-                      rnn_layers=cfg.rnn_layers, policy_init=cfg.policy_init),
+                      rnn_layers=cfg.rnn_layers, policy_init=cfg.policy_init, rnn_init=cfg.rnn_init),
             self.action_space,
         )
         if cfg.separate_value:

@@ -103,6 +103,9 @@ def validate(cfg: Config) -> None:
         raise ConfigError("adv_center=false chooses how norm_adv normalises; set norm_adv=true with it")
     if cfg.policy_init <= 0:
         raise ConfigError(f"option 'policy_init' must be > 0 (the policy head's initial gain), got {cfg.policy_init}")
+    if cfg.rnn_init != "flax" and cfg.cell != "lstm":
+        raise ConfigError(f"option 'rnn_init'={cfg.rnn_init!r} sets the LSTM's initialisers; cell={cfg.cell!r} has "
+                          "none to set (use cell='lstm', or rnn_init='flax')")
     if cfg.eval_steps < 0:
         raise ConfigError(f"option 'eval_steps' must be >= 0, got {cfg.eval_steps}")
     if any(h < 1 for h in cfg.hidden):
