@@ -330,6 +330,7 @@ def test_lstm_initialisers_are_flaxs_or_pytorchs_in_both_unroll_paths(init):
     x = jnp.ones((5, 3, d))
     seq = core.init(jax.random.PRNGKey(1), carry, x, jnp.zeros((5, 3), bool), sequence=True)
     step = core.init(jax.random.PRNGKey(1), carry, x[0], jnp.zeros(3, bool))
+    assert jax.tree_util.tree_structure(seq) == jax.tree_util.tree_structure(step)
     for a, b in zip(jax.tree_util.tree_leaves(seq), jax.tree_util.tree_leaves(step)):
         np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
     k = 1 / np.sqrt(size)

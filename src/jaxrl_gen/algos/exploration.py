@@ -37,11 +37,11 @@ Traced coefficients (``--coefs``): ``fwd_coef``, ``inv_coef``, ``rnd_coef``, ``i
 ``int_max_grad_norm`` (40), and ``fwd_target_grad`` (1): the share of the forward loss's gradient that reaches the
 embedding through its target ``phi(s')``. The original's is 1; 0 stops that gradient (the loss and its gradient
 through ``phi(s)`` and the forward model are unchanged), which removes the forward loss's direct pull towards an
-embedding that does not move, so RIDE's impact cannot shrink by that path; not the original's, a diagnostic. Several bonuses can share one program (``bonus = "ride+icm"``: one module each,
-the traced ``bonus_pick`` choosing the reward each run learns from and ``int_coef_NAME`` its scale; see
-``Trainer._bonus_pick``). Deliberate difference from the original: at an episode's end ``s'``
-is the true final state, not the next episode's first frame (the original's actors auto-reset
-before the bonus is computed).
+embedding that does not move, so RIDE's impact cannot shrink by that path; not the original's, a diagnostic.
+Several bonuses can share one program (``bonus = "ride+icm"``: one module each, the traced ``bonus_pick``
+choosing the reward each run learns from and ``int_coef_NAME`` its scale; see ``Trainer._bonus_pick``).
+Deliberate difference from the original: at an episode's end ``s'`` is the true final state, not the next
+episode's first frame (the original's actors auto-reset before the bonus is computed).
 """
 
 from __future__ import annotations
