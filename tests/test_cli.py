@@ -35,6 +35,8 @@ def _cli(*args, timeout=120):
     (["--lr", "fast"], "cannot read 'fast' as float"),
     (["--cell", "transformer"], "not one of none, lstm, gru"),
     (["--env-options", "sise=3"], "Did you mean 'size'"),
+    (["--coefs", "fwd_coeff=1.0"], "Did you mean 'fwd_coef'"),
+    (["--sweep", "coefs.int_lrr=1e-4,1e-3"], "Did you mean 'int_lr'"),
 ])
 def test_bad_input_exits_2_before_compiling(args, needle, capsys, monkeypatch):
     import jaxrl_gen.algos.core as core

@@ -98,6 +98,7 @@ class ValueProbe(LossTerm):
     term penalising feature norms (agent_term)."""
 
     name = "probe"
+    coefs = ("probe_coef", "own_scale")
 
     def init(self, key, net, obs):
         return {"w": jnp.zeros(16), "b": jnp.zeros(())}
@@ -126,6 +127,25 @@ def test_loss_term_trains_own_params_and_reaches_agent_only_through_agent_term()
     assert not _same(s1.terms, s_big_own.terms)
     s_no_agent, _, _ = run(probe_coef=0.0)
     assert not _same(s1.params, s_no_agent.params), "agent_term must reach the agent"
+
+
+def test_coefs_names_are_the_librarys_or_a_plugins_declared_ones():
+    """A typo in ``coefs`` is refused (it would leave the default in force, silently), naming the close ones;
+    a plug-in's declared names are accepted only in a program that has the plug-in."""
+    from jaxrl_gen.algos.registry import validate
+
+    for bad, hint in (({"fwd_coeff": 1.0}, "Did you mean 'fwd_coef'"), ({"probe_coef": 1.0}, "declares the names")):
+        with pytest.raises(ConfigError, match=hint):
+            validate(tiny(coefs=bad))
+    validate(tiny(coefs={"fwd_coef": 1.0, "int_coef_count": 2.0}))  # known whatever the bonus
+    cfg = tiny(coefs={"probe_coef": 1.0, "own_scale": 1.0})
+    validate(cfg, Algorithm("probe", loss_terms=(ValueProbe(),)))
+
+    class Undeclared(ValueProbe):
+        coefs = ("probe_coef",)
+
+    with pytest.raises(ConfigError, match="own_scale"):
+        Trainer(cfg, Algorithm("probe", loss_terms=(Undeclared(),)))
 
 
 # ---------------------------------------------------------------- (b) intrinsic rewards

@@ -23,6 +23,19 @@ from flax import struct
 BONUSES = ("none", "ride", "count", "rnd", "icm", "only_episodic_counts", "no_episodic_counts")
 #: initialisers of the LSTM core (``rnn_init``): flax's defaults, or PyTorch's ``nn.LSTM`` (the original codes')
 RNN_INITS = ("flax", "torch")
+#: the traced coefficients the core reads: which bonus of several each run learns from, and each bonus's scale
+CORE_COEFS = ("bonus_pick", *(f"int_coef_{b}" for b in BONUSES[1:]))
+#: the traced coefficients the bonus modules read (``--coefs NAME=V``): name -> (default, what it sets). With
+#: ``bonus_pick`` and ``int_coef_NAME`` (:data:`CORE_COEFS`) these are the names the library knows; a custom
+#: loss term or intrinsic reward declares its own in its ``coefs`` attribute, and any other name is refused.
+BONUS_COEFS: dict[str, tuple[float, str]] = {
+    "fwd_coef": (10.0, "weight of the forward model's loss (ride, icm, no_episodic_counts)"),
+    "inv_coef": (0.1, "weight of the inverse model's loss (ride, icm, no_episodic_counts)"),
+    "rnd_coef": (0.1, "weight of RND's predictor loss"),
+    "int_lr": (1e-4, "learning rate of the bonus models' optimiser"),
+    "int_max_grad_norm": (40.0, "gradient clip of the bonus models' optimiser"),
+    "fwd_target_grad": (1.0, "share of the forward loss's gradient reaching the embedding through phi(s')"),
+}
 
 
 def bonus_parts(bonus: str) -> tuple[str, ...]:
@@ -130,7 +143,8 @@ class Config:
                               traced=True)
     ext_coef: float = _f(1.0, "extrinsic reward coefficient (0 = exploration only)", traced=True)
     int_coef: float = _f(0.0, "intrinsic reward coefficient", traced=True)
-    coefs: dict = _f({}, "algorithm-specific traced coefficients, e.g. {aug_coef = 0.1} or aug_coef=0.1")
+    coefs: dict = _f({}, "algorithm-specific traced coefficients, e.g. {fwd_coef = 1.0} or fwd_coef=1.0; an "
+                         "unknown name is refused, naming the valid ones")
     # exploration (static; see jaxrl_gen.algos.exploration)
     bonus: str = _f("none", "exploration bonus (intrinsic reward, scaled by int_coef); several joined by '+' "
                     "(e.g. ride+icm) share one program, coefs.bonus_pick (0, 1, ...) choosing each run's "

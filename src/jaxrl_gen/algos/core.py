@@ -136,7 +136,7 @@ class Trainer:
     def __init__(self, cfg: Config, algorithm: Algorithm | None = None):
         from jaxrl_gen.algos.registry import build_algorithm, validate
 
-        validate(cfg)
+        validate(cfg, algorithm)
         self.cfg = cfg
         self.algo = algorithm if algorithm is not None else build_algorithm(cfg)
         self.env, self.env_params = make(cfg.env, **cfg.env_options)

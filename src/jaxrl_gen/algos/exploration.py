@@ -56,7 +56,7 @@ import optax
 
 from jaxrl_gen.algos.core import global_norm, nanmean
 from jaxrl_gen.algos.plugins import IntrinsicReward, Transition
-from jaxrl_gen.config import BONUSES, bonus_parts
+from jaxrl_gen.config import BONUS_COEFS, BONUSES, bonus_parts
 from jaxrl_gen.networks import StridedConv3x3
 #: the thesis's methods and ablations as configuration (Fig. 5.3, 5.4): name -> options
 METHODS: dict[str, dict[str, Any]] = {
@@ -69,8 +69,7 @@ METHODS: dict[str, dict[str, Any]] = {
     "no_episodic_counts": {"bonus": "no_episodic_counts"},
     "no_entropy_no_episodic_counts": {"bonus": "no_episodic_counts", "ent_coef": 0.0},
 }
-DEFAULT_COEFS = {"fwd_coef": 10.0, "inv_coef": 0.1, "rnd_coef": 0.1, "int_lr": 1e-4, "int_max_grad_norm": 40.0,
-                 "fwd_target_grad": 1.0}
+DEFAULT_COEFS = {name: default for name, (default, _) in BONUS_COEFS.items()}
 #: MiniGrid's action names (Tables 5.1 and 5.2 report the bonus per action)
 ACTION_NAMES = ("left", "right", "forward", "pickup", "drop", "toggle", "done")
 _EMBED = ("ride", "icm", "no_episodic_counts")

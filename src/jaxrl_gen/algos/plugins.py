@@ -48,11 +48,13 @@ class LossTerm:
     ``agent_term`` is added to the agent's loss and differentiated with respect to the network
     parameters only; ``own_term`` is differentiated with respect to this term's own parameters
     only (made by ``init``, updated by ``optimizer``). Either may be ``0.0``. ``phases`` names the
-    core's update phases ("joint", "policy", "value") the term takes part in.
+    core's update phases ("joint", "policy", "value") the term takes part in; ``coefs`` the traced
+    coefficients it reads from ``hp.coefs`` (a configuration naming any other is refused before compiling).
     """
 
     name: str = "term"
     phases: tuple[str, ...] = ("joint", "policy")
+    coefs: tuple[str, ...] = ()
 
     def init(self, key: jax.Array, net: Any, obs: jax.Array) -> Any:
         return None
@@ -90,9 +92,12 @@ class IntrinsicReward:
     2. ``reward(state, traj)`` -> ``[T, N]`` bonus, added as ``int_coef * bonus``;
     3. ``update(state, traj, hp, key)`` -> ``(state, metrics)``: the module's own training step;
        ``traj["int_reward"][name]`` holds the bonus of step 2 (for statistics).
+
+    ``coefs`` names the traced coefficients it reads from ``hp.coefs`` (as :class:`LossTerm`'s).
     """
 
     name: str = "intrinsic"
+    coefs: tuple[str, ...] = ()
 
     def init(self, key: jax.Array, obs: jax.Array, num_actions: int) -> Any:
         return None

@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
-from jaxrl_gen.config import BONUSES, FIELDS, Config, ConfigError, bonus_parts
+from jaxrl_gen.config import BONUS_COEFS, BONUSES, CORE_COEFS, FIELDS, Config, ConfigError, bonus_parts
 
 
 @dataclass(frozen=True)
@@ -59,8 +59,9 @@ def build_algorithm(cfg: Config):
     return spec.build(cfg) if spec.build else Algorithm(name=spec.name)
 
 
-def validate(cfg: Config) -> None:
-    """Raise :class:`ConfigError` naming the valid choices for every bad setting."""
+def validate(cfg: Config, algorithm: Any = None) -> None:
+    """Raise :class:`ConfigError` naming the valid choices for every bad setting. ``algorithm`` (default: the
+    registered one of ``cfg.algo``) adds the coefficient names its plug-ins declare to those ``coefs`` may set."""
     from jaxrl_gen.algos.plugins import OBS_TRANSFORMS
     from jaxrl_gen.envs.registry import UnknownNameError, get_preset
 
@@ -74,6 +75,7 @@ def validate(cfg: Config) -> None:
         if choices and name != "bonus" and getattr(cfg, name) not in choices:
             raise ConfigError(f"option {name!r}: {getattr(cfg, name)!r} is not one of {', '.join(choices)}")
     _validate_bonus(cfg)
+    _validate_coefs(cfg, build_algorithm(cfg) if algorithm is None else algorithm)
     if cfg.obs_transform not in OBS_TRANSFORMS:
         from jaxrl_gen.envs.registry import unknown
 
@@ -150,6 +152,20 @@ def _validate_bonus(cfg: Config) -> None:
         if k.startswith("int_coef_") and k[9:] not in BONUSES[1:]:
             raise ConfigError(f"coefs.{k}: {k[9:]!r} is not a bonus (valid: "
                               f"{', '.join(f'int_coef_{b}' for b in BONUSES[1:])})")
+
+
+def _validate_coefs(cfg: Config, algorithm: Any) -> None:
+    """Every name in ``coefs`` is one the library reads (:data:`CORE_COEFS`, :data:`BONUS_COEFS`: known whatever the
+    bonus, so a preset's coefficients also serve ``--bonus none``) or one the algorithm's plug-ins declare; a typo
+    would otherwise set nothing and leave the default in force, silently."""
+    plugins = (*algorithm.loss_terms, *algorithm.intrinsic)
+    valid = [*CORE_COEFS, *BONUS_COEFS, *(n for p in plugins for n in p.coefs)]
+    for k in cfg.coefs:
+        if k not in valid:
+            from jaxrl_gen.envs.registry import unknown
+
+            raise ConfigError(f"coefs.{k}: {unknown('traced coefficient', k, valid)} (a custom loss term or intrinsic "
+                              "reward declares the names it reads in its `coefs` attribute)")
 
 
 def config_for(algo: str, options: dict[str, Any] | None = None) -> Config:
