@@ -36,6 +36,7 @@ def _cli(*args, timeout=120):
     (["--cell", "transformer"], "not one of none, lstm, gru"),
     (["--env-options", "sise=3"], "Did you mean 'size'"),
     (["--coefs", "fwd_coeff=1.0"], "Did you mean 'fwd_coef'"),
+    (["--truncation-bootstrap", "2"], "'truncation_bootstrap' must be in [0, 1]"),
     (["--sweep", "coefs.int_lrr=1e-4,1e-3"], "Did you mean 'int_lr'"),
 ])
 def test_bad_input_exits_2_before_compiling(args, needle, capsys, monkeypatch):

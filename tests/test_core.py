@@ -425,6 +425,28 @@ def test_parked_truncation_values_equal_a_network_pass_every_step(algo):
     assert np.array_equal(a["action"], b["action"])
 
 
+@pytest.mark.parametrize("algo", ["ppo", "impala"])
+def test_truncation_bootstrap_zero_treats_the_time_limit_as_termination(algo):
+    """``truncation_bootstrap = 0`` (the RIDE code's time limit) gives the targets of the same rollout with every
+    truncation marked a termination; the default bootstraps them; an update (IMPALA's fused V-trace) reads it."""
+    cfg = tiny(algo=algo, env_options={"max_steps": 3})
+    tr = Trainer(cfg)
+    hps = batch_hparams(cfg)
+    hp1 = jax.tree_util.tree_map(lambda x: x[0], hps)
+    hp0 = hp1.replace(truncation_bootstrap=jnp.float32(0.0))
+    s = jax.tree_util.tree_map(lambda x: x[0], tr.init(run_keys(cfg), hps))
+    _, traj = jax.jit(tr._rollout)(s, hp1)
+    assert np.asarray(traj["truncated"]).any()
+    as_term = {**traj, "terminated": traj["terminated"] | traj["truncated"]}
+    cut, ref = tr._targets(s.params, traj, hp0), tr._targets(s.params, as_term, hp1)
+    for a, b in zip(cut, ref):
+        np.testing.assert_allclose(a, b, rtol=1e-6, atol=1e-6)
+    assert not np.allclose(cut[0], tr._targets(s.params, traj, hp1)[0])
+    s0, _, _ = _train(tr, cfg, hps.replace(truncation_bootstrap=jnp.zeros_like(hps.truncation_bootstrap)))
+    s1, _, _ = _train(tr, cfg, hps)
+    assert not _same(s0.params, s1.params)
+
+
 class _SeparateVtrace(Trainer):
     """The reference: V-trace targets from their own forward pass before the loss."""
 

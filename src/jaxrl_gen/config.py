@@ -130,6 +130,9 @@ class Config:
     lr: float = _f(2.5e-3, "learning rate", traced=True)
     gamma: float = _f(0.99, "discount", traced=True)
     gae_lambda: float = _f(0.95, "GAE lambda (V-trace lambda when advantage=vtrace)", traced=True)
+    truncation_bootstrap: float = _f(1.0, "share of the value bootstrapped at a time-limit truncation: 1 = all (a "
+                                          "truncation is not a termination), 0 = none, as the RIDE and TorchBeast code, "
+                                          "whose envs report the time limit as the episode's end", traced=True)
     clip_eps: float = _f(0.2, "PPO ratio clip", traced=True)
     vclip_eps: float = _f(0.2, "value clip", traced=True)
     vf_coef: float = _f(0.5, "value loss coefficient", traced=True)
@@ -197,6 +200,7 @@ class HParams:
     lr: jnp.ndarray
     gamma: jnp.ndarray
     gae_lambda: jnp.ndarray
+    truncation_bootstrap: jnp.ndarray
     clip_eps: jnp.ndarray
     vclip_eps: jnp.ndarray
     vf_coef: jnp.ndarray

@@ -3,7 +3,9 @@
 Both bootstrap through truncation but not through termination: ``next_values[t]`` is the value
 of the observation that followed step ``t`` in the *same* episode (the final observation when the
 episode ended there), ``terminated[t]`` zeroes that bootstrap, and ``done[t]`` (terminated or
-truncated) cuts the recursion so no credit flows across an episode boundary.
+truncated) cuts the recursion so no credit flows across an episode boundary. ``terminated`` may be a
+share in [0, 1] (the core passes ``1 - truncation_bootstrap`` at truncations, so 1 there treats the time
+limit as the original codes do).
 """
 
 from __future__ import annotations

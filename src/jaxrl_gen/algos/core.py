@@ -409,9 +409,16 @@ class Trainer:
     def _targets(self, params, traj, hp):
         """Advantages and value targets for the whole rollout ``[T, N]``."""
         if self.cfg.advantage == "gae":
-            return gae(traj["reward"], traj["value"], traj["next_value"], traj["terminated"], traj["done"],
+            return gae(traj["reward"], traj["value"], traj["next_value"], self._bootstrap_cut(traj, hp), traj["done"],
                        hp.gamma, hp.gae_lambda)
         return self._vtrace_targets(self._forward_rollout(params, traj, traj["obs"]), traj, hp)
+
+    @staticmethod
+    def _bootstrap_cut(traj: dict[str, Any], hp: HParams) -> jax.Array:
+        """Per step, the share of ``V(s_{t+1})`` the targets drop: all of it where the episode terminated, and
+        ``1 - truncation_bootstrap`` where it was truncated (0 by default: truncation is not termination)."""
+        trunc = traj["truncated"].astype(jnp.float32) * (1.0 - hp.truncation_bootstrap)
+        return jnp.maximum(traj["terminated"].astype(jnp.float32), trunc)
 
     def _vtrace_targets(self, out, traj, hp):
         """V-trace with the policy of ``out`` (outputs on the rollout) as target and the acting
@@ -420,7 +427,7 @@ class Trainer:
         values = sg(out.value)
         nxt = jnp.concatenate([values[1:], traj["next_value"][-1:]], 0)
         nxt = jnp.where(traj["done"], traj["next_value"], nxt)
-        vs, pg_adv = vtrace(traj["reward"], values, nxt, traj["terminated"], traj["done"],
+        vs, pg_adv = vtrace(traj["reward"], values, nxt, self._bootstrap_cut(traj, hp), traj["done"],
                             logp - traj["logp"], hp.gamma, hp.gae_lambda)
         return pg_adv, vs
 
@@ -494,7 +501,7 @@ class Trainer:
                     batch[name] = traj[name]
             adv_std = None  # the scale that norm_adv divides out, where the advantages are known here
             if self.fused_vtrace:  # one minibatch in rollout order; targets come inside the loss
-                batch.update({k2: traj[k2] for k2 in ("reward", "terminated", "next_value")})
+                batch.update({k2: traj[k2] for k2 in ("reward", "terminated", "truncated", "next_value")})
                 mbs = jax.tree_util.tree_map(lambda x: x[None], batch)
             else:
                 if fixed is not None:

@@ -95,6 +95,9 @@ def validate(cfg: Config, algorithm: Any = None) -> None:
     if cfg.bonus_norm == "total" and cfg.reward_norm:
         raise ConfigError("bonus_norm='total' normalises the summed reward, extrinsic part included; "
                           "set reward_norm=false with it (or use bonus_norm='intrinsic')")
+    if not 0.0 <= cfg.truncation_bootstrap <= 1.0:
+        raise ConfigError(f"option 'truncation_bootstrap' must be in [0, 1] (1 = bootstrap every truncation, 0 = "
+                          f"treat it as termination), got {cfg.truncation_bootstrap}")
     if not 0.0 <= cfg.adv_std_decay < 1.0:
         raise ConfigError(f"option 'adv_std_decay' must be in [0, 1) (0 = the rollout's std), got {cfg.adv_std_decay}")
     if cfg.adv_std_decay > 0 and (not cfg.norm_adv or cfg.advantage != "gae"):
