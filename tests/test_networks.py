@@ -313,11 +313,11 @@ def test_policy_head_starts_orthogonal_with_the_configured_gain(gain):
         validate(tiny(policy_init=0.0))
 
 
-def test_the_thesis_impala_learner_starts_its_policy_and_lstm_as_the_ride_code():
+def test_the_thesis_impala_learner_starts_and_ends_episodes_as_the_ride_code():
     root = Path(__file__).parent.parent / "experiments" / "ride"
     for name in ("learner-impala.toml", "MultiRoom-N12-S10.toml", "MultiRoom-N7-S4-icm-own.toml"):
         cfg = resolve(["--config", str(root / name)])[0]
-        assert (cfg.policy_init, cfg.rnn_init) == (1.0, "torch"), name
+        assert (cfg.policy_init, cfg.rnn_init, cfg.truncation_bootstrap) == (1.0, "torch", 0.0), name
 
 
 @pytest.mark.parametrize("init", ["flax", "torch"])
