@@ -10,7 +10,7 @@ from conftest import tiny
 
 from jaxrl_gen.algos.core import Algorithm, Trainer, batch_hparams, run_keys
 from jaxrl_gen.algos.plugins import OBS_TRANSFORMS, IntrinsicReward, LossTerm
-from jaxrl_gen.config import ConfigError
+from jaxrl_gen.config import ConfigError, HParams
 
 leaves = jax.tree_util.tree_leaves
 
@@ -190,6 +190,20 @@ def test_intrinsic_module_episodic_state_reward_and_own_update():
     assert np.all(m["stepbonus/reward"] > 0)
     s0, _, _ = _train(trainer, cfg, batch_hparams(cfg.replace(int_coef=0.0)))
     assert not _same(s.params, s0.params), "the bonus must change learning"
+
+
+def test_a_custom_intrinsic_modules_own_scale_is_accepted_and_read():
+    """``coefs.int_coef_NAME`` of a custom intrinsic module is the scale the core reads for it
+    (``Trainer._bonus_pick``): validation accepts it in a program that has the module, and refuses it elsewhere."""
+    from jaxrl_gen.algos.registry import validate
+
+    cfg = tiny(coefs={"int_coef_stepbonus": 2.5})
+    algo = Algorithm("bonus", intrinsic=(EpisodeStepBonus(),))
+    validate(cfg, algo)
+    with pytest.raises(ConfigError, match="int_coef_stepbonus"):
+        validate(cfg)
+    _, scale = Trainer(cfg, algo)._bonus_pick(HParams.from_config(cfg))
+    assert float(scale) == 2.5
 
 
 class ScaledStepBonus(EpisodeStepBonus):

@@ -419,7 +419,7 @@ def test_several_bonuses_in_one_program_each_run_learns_from_its_pick():
 @pytest.mark.parametrize("bonus, coefs, match", [
     ("ride+ride", {}, "distinct"), ("none+ride", {}, "joined by"), ("ride+curiosity", {}, "rnd"),
     ("ride+icm", {"bonus_pick": 2.0}, "0 = ride, 1 = icm"), ("ride", {"bonus_pick": 0.5}, "0 = ride"),
-    ("ride+icm", {"int_coef_curiosity": 1.0}, "int_coef_ride, int_coef_count"),
+    ("ride+icm", {"int_coef_curiosity": 1.0}, "unknown traced coefficient 'int_coef_curiosity'"),
 ])
 def test_bad_bonus_lists_and_picks_are_rejected_before_compiling(bonus, coefs, match):
     from jaxrl_gen.algos.registry import validate

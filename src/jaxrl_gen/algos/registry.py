@@ -141,8 +141,8 @@ def validate(cfg: Config, algorithm: Any = None) -> None:
 
 def _validate_bonus(cfg: Config) -> None:
     """``bonus``: one of BONUSES, or distinct bonuses other than none joined by '+'; ``coefs.bonus_pick``
-    (which of them each run learns from) an index into them; ``coefs.int_coef_NAME`` names a bonus (one the
-    program lacks is unused, so a preset of several also serves ``--bonus ride``)."""
+    (which of them each run learns from) an index into them. ``coefs.int_coef_NAME`` is checked with the other
+    coefficient names, in :func:`_validate_coefs`."""
     parts = bonus_parts(cfg.bonus)
     if any(b not in BONUSES[1:] for b in parts) or len(set(parts)) < len(parts):
         raise ConfigError(f"option 'bonus': {cfg.bonus!r} is not one of {', '.join(BONUSES)}, nor distinct ones "
@@ -151,18 +151,16 @@ def _validate_bonus(cfg: Config) -> None:
     pick = cfg.coefs.get("bonus_pick")
     if pick is not None and (float(pick) != int(pick) or not 0 <= int(pick) < len(parts)):
         raise ConfigError(f"coefs.bonus_pick={pick!r} picks no bonus of bonus={cfg.bonus!r}; valid: {named}")
-    for k in cfg.coefs:
-        if k.startswith("int_coef_") and k[9:] not in BONUSES[1:]:
-            raise ConfigError(f"coefs.{k}: {k[9:]!r} is not a bonus (valid: "
-                              f"{', '.join(f'int_coef_{b}' for b in BONUSES[1:])})")
 
 
 def _validate_coefs(cfg: Config, algorithm: Any) -> None:
     """Every name in ``coefs`` is one the library reads (:data:`CORE_COEFS`, :data:`BONUS_COEFS`: known whatever the
-    bonus, so a preset's coefficients also serve ``--bonus none``) or one the algorithm's plug-ins declare; a typo
-    would otherwise set nothing and leave the default in force, silently."""
+    bonus, so a preset's coefficients also serve ``--bonus none``), one the algorithm's plug-ins declare, or
+    ``int_coef_NAME`` of one of its intrinsic modules (the scale ``Trainer._bonus_pick`` reads); a typo would
+    otherwise set nothing and leave the default in force, silently."""
     plugins = (*algorithm.loss_terms, *algorithm.intrinsic)
-    valid = [*CORE_COEFS, *BONUS_COEFS, *(n for p in plugins for n in p.coefs)]
+    own_scales = [f"int_coef_{m.name}" for m in algorithm.intrinsic if f"int_coef_{m.name}" not in CORE_COEFS]
+    valid = [*CORE_COEFS, *BONUS_COEFS, *own_scales, *(n for p in plugins for n in p.coefs)]
     for k in cfg.coefs:
         if k not in valid:
             from jaxrl_gen.envs.registry import unknown
