@@ -303,6 +303,41 @@ def test_summary_metrics_columns_are_sixth_means_and_bonus_names_each_runs_own_p
         C.summary_markdown(dirs, metrics=["bonus/rewrd"])
 
 
+def test_stretches_sum_goal_reaches_and_average_metrics_between_the_edges(tmp_path, capsys):
+    """``stretches``: per stretch (edges[i], edges[i + 1]] of frames, goal reaches summed over seeds and the plain
+    mean of each metric's logged values; a stretch past a run's end is None; edges are checked."""
+    nan = float("nan")
+    rows = [  # 2 seeds, logs at 100, 200, 300, 400 frames
+        {"env_steps": 100, "run": 0, "train/success": 0.5, "train/episodes": 2, "ride/impact": 1.0},
+        {"env_steps": 100, "run": 1, "train/success": nan, "train/episodes": 0, "ride/impact": 3.0},
+        {"env_steps": 200, "run": 0, "train/success": 1.0, "train/episodes": 3, "ride/impact": nan},
+        {"env_steps": 300, "run": 1, "train/success": 0.25, "train/episodes": 4, "ride/impact": 5.0},
+        {"env_steps": 400, "run": 0, "train/success": 0.0, "train/episodes": 1, "ride/impact": 7.0},
+    ]
+    m = C.stretch_means(rows, [0, 100, 300, 1000, 2000], ["ride/impact", "absent"])
+    # (0, 100]: 1 goal, impact (1 + 3) / 2; (100, 300]: 3 + 1, impact 5 (NaN skipped); (300, 1000]: 0, 7; none after
+    assert m["goal reaches"] == [1.0, 4.0, 0.0, None]
+    assert m["ride/impact"] == [2.0, 5.0, 7.0, None] and m["absent"] == [None] * 4
+    for bad in ([0], [0, 100, 100], [-1, 100]):
+        with pytest.raises(ValueError, match="increasing"):
+            C.stretch_means(rows, bad, [])
+    assert C.parse_frames("1.5M") == 1_500_000 and C.parse_frames("3e7") == 30_000_000 and C.parse_frames("500k") == 500_000
+    for bad in ("1.5x", "-3", "0.5"):
+        with pytest.raises(ValueError, match="frame count"):
+            C.parse_frames(bad)
+    (tmp_path / "a").mkdir()
+    (tmp_path / "a" / "config.json").write_text(json.dumps({"config": {"bonus": "ride"}}))
+    (tmp_path / "a" / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    assert A.main(["stretches", str(tmp_path / "a"), "--edges", "0", "100", "300", "1k", "--metrics",
+                   "bonus/impact", "--labels", "RIDE"]) == 0
+    head, _, goals, impact = capsys.readouterr().out.splitlines()
+    assert head == "| metric | run | 0-100 | 100-300 | 300-1k |"
+    assert goals == "| goal reaches | RIDE | 1 | 4 | 0 |" and impact == "| bonus/impact | RIDE | 2 | 5 | 7 |"
+    with pytest.raises(ValueError, match="no run logged bonus/impakt"):
+        C.stretches_markdown([tmp_path / "a"], [0, 100], ["bonus/impakt"])
+    assert A.main(["stretches", str(tmp_path / "a"), "--edges", "0", "1x"]) == 2
+
+
 def test_summary_of_a_sweep_directory_has_one_row_per_setting(tmp_path, capsys):
     """A sweep's settings are not pooled: each gets its own row, counted from its own rows only,
     and named by its swept values."""

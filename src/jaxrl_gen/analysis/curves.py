@@ -21,10 +21,18 @@ What sparse-reward runs did, as one markdown table::
 prints per directory the frames per seed, goal reaches over all training episodes (in ``--windows``
 equal spans of frames, or of the first ``--frames`` per seed, and per seed), distinct states per episode early / midway / late, and each
 seed's last evaluation success (:func:`run_summary`), one row per setting of a sweep directory. Directories named ``curves`` or ``summary``
-must be passed as ``./curves``, ``./summary``. For ``curves`` and ``summary`` a sweep's folder (``sweep.json`` and its
-``part-*/``) stands for its parts, labelled with the sweep's name.
+must be passed as ``./curves``, ``./summary``. For ``curves``, ``summary`` and ``stretches`` a sweep's folder
+(``sweep.json`` and its ``part-*/``) stands for its parts, labelled with the sweep's name.
 
-:func:`learning_curves` and :func:`summary_markdown` are the same as functions.
+Runs compared over the same stretches of frames, as one markdown table::
+
+    python -m jaxrl_gen.analysis.exploration stretches RUN_DIR [RUN_DIR ...] --edges 0 1M 3M 8M 20M
+                                             [--metrics loss/entropy bonus/impact ...] [--labels A B ...]
+
+prints, per stretch between consecutive edges, each run's goal reaches and the mean of each metric
+(:func:`stretch_means`), one row per metric and run.
+
+:func:`learning_curves`, :func:`summary_markdown` and :func:`stretches_markdown` are the same as functions.
 """
 
 from __future__ import annotations
@@ -236,6 +244,92 @@ def run_summary(rows: list[dict[str, Any]], windows: int = 8, frames: int | None
             "episodes": int(round(episodes)), "per_window": [int(round(h)) for h in hits],
             "per_seed": [int(round(per_seed_hits[s])) for s in seeds],
             "distinct_states": [float(a / b) if b else None for a, b in dist], "last_eval": list(last_eval.values())}
+
+
+def stretch_means(rows: list[dict[str, Any]], edges: Sequence[int], keys: Sequence[str],
+                  setting: int = 0) -> dict[str, list[float | None]]:
+    """Per stretch of frames ``(edges[i], edges[i + 1]]``: the goal reaches (``train/success`` x
+    ``train/episodes``, summed over seeds; key ``"goal reaches"``) and the plain mean over all seeds' logged
+    values of each of ``keys`` (None where nothing was logged), for sweep setting ``setting``. Stretches of
+    the experimenter's choosing, where :func:`sixth_means` splits a run into sixths: to compare runs over the
+    same frames whatever their lengths (a run shorter than the last edge has None there)."""
+    if len(edges) < 2 or any(b <= a for a, b in zip(edges, edges[1:])) or edges[0] < 0:
+        raise ValueError(f"edges must be at least two increasing frame counts >= 0, got {list(edges)}")
+    rows = [r for r in rows if r.get("setting", 0) == setting]
+    n = len(edges) - 1
+    hits, seen = np.zeros(n), np.zeros(n, bool)
+    acc = {k: np.zeros((n, 2)) for k in keys}
+    for r in rows:
+        i = int(np.searchsorted(edges, r["env_steps"], side="left")) - 1  # edges[i] < env_steps <= edges[i + 1]
+        if not 0 <= i < n:
+            continue
+        seen[i] = True
+        eps, succ = _num(r.get("train/episodes")) or 0.0, _num(r.get("train/success"))
+        if eps and succ is not None:
+            hits[i] += succ * eps
+        for k in keys:
+            v = _num(r.get(k))
+            if v is not None:
+                acc[k][i] += (v, 1.0)
+    out: dict[str, list[float | None]] = {"goal reaches": [float(h) if ok else None for h, ok in zip(hits, seen)]}
+    out.update({k: [float(a / b) if b else None for a, b in acc[k]] for k in keys})
+    return out
+
+
+def _frames_label(f: int) -> str:
+    """``1.5M``, ``500k``, ``0``: a frame count for a column header."""
+    for div, unit in ((1e9, "G"), (1e6, "M"), (1e3, "k")):
+        if f >= div:
+            return f"{f / div:.4g}{unit}"
+    return str(f)
+
+
+def stretches_markdown(run_dirs: Sequence[str | Path], edges: Sequence[int], metrics: Sequence[str] = (),
+                       labels: Sequence[str] | None = None) -> str:
+    """A markdown table of :func:`stretch_means`: one column per stretch of frames, one row per metric and run
+    directory (goal reaches first; one row per setting where a directory holds a sweep). ``bonus/KEY`` names
+    each run's own bonus metric, as in :func:`summary_markdown`; a key that no run logged is an error."""
+    dirs = _expand_sweeps(run_dirs)
+    if labels is not None and len(labels) != len(dirs):
+        raise ValueError(f"{len(labels)} labels for {len(dirs)} run directories")
+    cols = [f"{_frames_label(a)}-{_frames_label(b)}" for a, b in zip(edges, edges[1:])]
+    tables: list[tuple[str, dict[str, list[float | None]], list[str]]] = []
+    logged: set[str] = set()
+    for i, (d, name) in enumerate(dirs):
+        rows = _metrics(d)
+        logged |= {k for r in rows[:50] for k in r}
+        settings = _settings(rows)
+        needs_cfg = any(k.startswith("bonus/") for k in metrics) or any("coefs.bonus_pick" in p for p in settings.values())
+        cfg = run_config(d) if needs_cfg else {}
+        base = labels[i] if labels else name
+        for g, params in settings.items():
+            keys = _resolve_metrics(metrics, cfg, params)
+            lab = _params_label(base, params, cfg.get("bonus", "none")) if len(settings) > 1 else base
+            tables.append((lab, stretch_means(rows, edges, keys, g), keys))
+    missing = [k for j, k in enumerate(metrics) if not any(v is not None for _, t, ks in tables for v in t[ks[j]])]
+    if missing:
+        raise ValueError(f"no run logged {', '.join(missing)}; logged keys: {', '.join(sorted(logged))} "
+                         "(bonus/KEY names each run's own bonus prefix)")
+    lines = ["| metric | run | " + " | ".join(cols) + " |", "|---|---|" + "---:|" * len(cols)]
+    for j, metric in enumerate(["goal reaches", *metrics]):
+        for lab, t, keys in tables:
+            vals = t["goal reaches"] if j == 0 else t[keys[j - 1]]
+            fmt = (lambda v: f"{v:,.0f}") if j == 0 else (lambda v: f"{v:.3g}")
+            lines.append(f"| {metric} | {lab} | " + " | ".join("—" if v is None else fmt(v) for v in vals) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def parse_frames(text: str) -> int:
+    """``"1.5M"`` -> 1,500,000: a frame count, plain (``3e7``) or with a k / M / G suffix."""
+    t = text.strip()
+    mult = {"k": 1e3, "M": 1e6, "G": 1e9}.get(t[-1:], 1.0)
+    try:
+        v = float(t[:-1] if mult != 1.0 else t) * mult
+    except ValueError:
+        raise ValueError(f"{text!r} is not a frame count (e.g. 0, 3e7, 500k, 1.5M)") from None
+    if v < 0 or v != int(v):
+        raise ValueError(f"{text!r} is not a whole, non-negative frame count")
+    return int(v)
 
 
 def _resolve_metrics(keys: Sequence[str], cfg: dict[str, Any], params: dict[str, Any] | None = None) -> list[str]:

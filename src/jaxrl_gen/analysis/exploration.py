@@ -41,8 +41,9 @@ trained lifetime table, and masked steps are taken back out of it), then ``rewar
   episode occupied (:func:`door_depth`; in MultiRoom's chain, the index of the furthest room entered;
   Fig. 5.9's reading), as ``mean_rooms_reached``, per-count episode numbers and ``rooms_in_level``.
 
-Learning curves (``curves``) and run summaries (``summary``) of several run directories are
-:mod:`jaxrl_gen.analysis.curves`; the CLI below serves all three. Tables are
+Learning curves (``curves``), run summaries (``summary``) and runs compared over the same stretches of
+frames (``stretches``) of several run directories are :mod:`jaxrl_gen.analysis.curves`; the CLI below
+serves all four. Tables are
 :mod:`jaxrl_gen.analysis.tables`, figures :mod:`jaxrl_gen.analysis.figures`.
 
 :func:`analyse` is the same as a function; it returns the recorded arrays (``[T, E]`` per step,
@@ -65,7 +66,7 @@ import numpy as np
 
 from jaxrl_gen.algos import exploration as X
 from jaxrl_gen.algos.plugins import Transition
-from jaxrl_gen.analysis.curves import learning_curves, summary_markdown
+from jaxrl_gen.analysis.curves import learning_curves, parse_frames, stretches_markdown, summary_markdown
 from jaxrl_gen.analysis.figures import door_depth, first_state, reward_heatmap, rooms_reached, visits_heatmap
 from jaxrl_gen.analysis.tables import fmt, per_action_table, table_markdown
 from jaxrl_gen.config import picked_bonus
@@ -422,12 +423,30 @@ def _summary_parser() -> argparse.ArgumentParser:
     return p
 
 
+def _stretches_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="python -m jaxrl_gen.analysis.exploration stretches",
+                                description="A markdown table of goal reaches and metric means per stretch of "
+                                            "frames, for several run directories.")
+    p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
+    p.add_argument("--edges", nargs="+", required=True, metavar="FRAMES",
+                   help="increasing frame counts per seed that bound the stretches (e.g. 0 1M 3M 8M 2e7)")
+    p.add_argument("--metrics", nargs="+", default=[], metavar="KEY",
+                   help="metrics to average per stretch (e.g. loss/entropy bonus/impact bonus/distinct_states)")
+    p.add_argument("--labels", nargs="+", help="one label per run directory (default: its name)")
+    return p
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
         if argv and argv[0] == "summary":
             a = _summary_parser().parse_args(argv[1:])
             print(summary_markdown(a.run_dirs, a.labels, max(1, a.windows), a.frames, a.metrics), end="")
+            return 0
+        if argv and argv[0] == "stretches":
+            a = _stretches_parser().parse_args(argv[1:])
+            edges = [parse_frames(e) for e in a.edges]
+            print(stretches_markdown(a.run_dirs, edges, a.metrics, a.labels), end="")
             return 0
         if argv and argv[0] == "curves":
             a = _curves_parser().parse_args(argv[1:])
