@@ -37,8 +37,10 @@ prints, per stretch between consecutive edges, each run's goal reaches and the m
 
 from __future__ import annotations
 
+import argparse
 import json
 import math
+import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -519,3 +521,67 @@ def learning_curves(run_dirs: Sequence[str | Path], out: str | Path, metric: str
         res["table"] = str(out / "frames_to.md")
         (out / "frames_to.md").write_text(frames_to_markdown(series, metric, threshold, smooth, episodes))
     return res
+
+
+def _parser(command: str, description: str, label_default: str = "its name") -> argparse.ArgumentParser:
+    """The parser of one metrics command: its run directories and their labels, the rest added by the caller."""
+    p = argparse.ArgumentParser(prog=f"python -m jaxrl_gen.analysis.exploration {command}", description=description)
+    p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
+    p.add_argument("--labels", nargs="+", help=f"one label per run directory (default: {label_default})")
+    return p
+
+
+def _curves_parser() -> argparse.ArgumentParser:
+    p = _parser("curves", "Learning curves (mean ± std over seeds) of several run directories.", "bonus (algo)")
+    p.add_argument("--out", default=".", help="output directory for curves.png / curves.json")
+    p.add_argument("--metric", default="train/success")
+    p.add_argument("--smooth", type=int, default=1, help="moving average over the last K logged values per seed")
+    p.add_argument("--episodes", type=int, default=0,
+                   help="instead of --smooth: rolling mean over each seed's last E finished episodes (the "
+                        "thesis uses 100), weighting each log by its train/episodes; earlier points are dropped")
+    p.add_argument("--threshold", type=float, help="also write frames_to.md: frames until the metric reaches this")
+    return p
+
+
+def _summary_parser() -> argparse.ArgumentParser:
+    p = _parser("summary", "A markdown table of goal reaches, distinct states and evaluations per run directory.")
+    p.add_argument("--windows", type=int, default=8, help="equal spans of frames to count successes in")
+    p.add_argument("--frames", type=int, help="count every run over its first FRAMES frames per seed (the same "
+                                              "windows for runs of different lengths; default: each run's own)")
+    p.add_argument("--metrics", nargs="+", default=[], metavar="KEY",
+                   help="also the mean of each metric in sixths 1, 4 and 6 of the frames (e.g. loss/entropy, "
+                        "bonus_norm/return_std; bonus/reward_left is the run's own bonus's reward_left)")
+    return p
+
+
+def _stretches_parser() -> argparse.ArgumentParser:
+    p = _parser("stretches", "A markdown table of goal reaches and metric means per stretch of frames, for several "
+                             "run directories.")
+    p.add_argument("--edges", nargs="+", required=True, metavar="FRAMES",
+                   help="increasing frame counts per seed that bound the stretches (e.g. 0 1M 3M 8M 2e7)")
+    p.add_argument("--metrics", nargs="+", default=[], metavar="KEY",
+                   help="metrics to average per stretch (e.g. loss/entropy bonus/impact bonus/distinct_states)")
+    return p
+
+
+METRICS_COMMANDS = {"curves": _curves_parser, "summary": _summary_parser, "stretches": _stretches_parser}
+
+
+def metrics_main(argv: Sequence[str]) -> int:
+    """The commands that read only ``metrics.jsonl`` (``argv[0]``: a key of :data:`METRICS_COMMANDS`), for
+    ``python -m jaxrl_gen.analysis.exploration``; 2 and a message on bad input."""
+    name, rest = argv[0], list(argv[1:])
+    try:
+        a = METRICS_COMMANDS[name]().parse_args(rest)
+        if name == "summary":
+            print(summary_markdown(a.run_dirs, a.labels, max(1, a.windows), a.frames, a.metrics), end="")
+        elif name == "stretches":
+            print(stretches_markdown(a.run_dirs, [parse_frames(e) for e in a.edges], a.metrics, a.labels), end="")
+        else:
+            res = learning_curves(a.run_dirs, a.out, a.metric, a.labels, max(1, a.smooth), a.threshold,
+                                  max(0, a.episodes))
+            print(f"wrote {res['path']} and {res['json']}" + (f" and {res['table']}" if "table" in res else ""))
+    except (FileNotFoundError, ValueError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    return 0

@@ -66,7 +66,7 @@ import numpy as np
 
 from jaxrl_gen.algos import exploration as X
 from jaxrl_gen.algos.plugins import Transition
-from jaxrl_gen.analysis.curves import learning_curves, parse_frames, stretches_markdown, summary_markdown
+from jaxrl_gen.analysis.curves import METRICS_COMMANDS, metrics_main
 from jaxrl_gen.analysis.figures import door_depth, first_state, reward_heatmap, rooms_reached, visits_heatmap
 from jaxrl_gen.analysis.tables import fmt, per_action_table, table_markdown
 from jaxrl_gen.config import picked_bonus
@@ -393,67 +393,11 @@ def _analyse_parser() -> argparse.ArgumentParser:
     return p
 
 
-def _curves_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m jaxrl_gen.analysis.exploration curves",
-                                description="Learning curves (mean ± std over seeds) of several run directories.")
-    p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
-    p.add_argument("--out", default=".", help="output directory for curves.png / curves.json")
-    p.add_argument("--metric", default="train/success")
-    p.add_argument("--smooth", type=int, default=1, help="moving average over the last K logged values per seed")
-    p.add_argument("--episodes", type=int, default=0,
-                   help="instead of --smooth: rolling mean over each seed's last E finished episodes (the "
-                        "thesis uses 100), weighting each log by its train/episodes; earlier points are dropped")
-    p.add_argument("--labels", nargs="+", help="one label per run directory (default: bonus (algo))")
-    p.add_argument("--threshold", type=float, help="also write frames_to.md: frames until the metric reaches this")
-    return p
-
-
-def _summary_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m jaxrl_gen.analysis.exploration summary",
-                                description="A markdown table of goal reaches, distinct states and evaluations "
-                                            "per run directory.")
-    p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
-    p.add_argument("--labels", nargs="+", help="one label per run directory (default: its name)")
-    p.add_argument("--windows", type=int, default=8, help="equal spans of frames to count successes in")
-    p.add_argument("--frames", type=int, help="count every run over its first FRAMES frames per seed (the same "
-                                              "windows for runs of different lengths; default: each run's own)")
-    p.add_argument("--metrics", nargs="+", default=[], metavar="KEY",
-                   help="also the mean of each metric in sixths 1, 4 and 6 of the frames (e.g. loss/entropy, "
-                        "bonus_norm/return_std; bonus/reward_left is the run's own bonus's reward_left)")
-    return p
-
-
-def _stretches_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="python -m jaxrl_gen.analysis.exploration stretches",
-                                description="A markdown table of goal reaches and metric means per stretch of "
-                                            "frames, for several run directories.")
-    p.add_argument("run_dirs", nargs="+", metavar="RUN_DIR")
-    p.add_argument("--edges", nargs="+", required=True, metavar="FRAMES",
-                   help="increasing frame counts per seed that bound the stretches (e.g. 0 1M 3M 8M 2e7)")
-    p.add_argument("--metrics", nargs="+", default=[], metavar="KEY",
-                   help="metrics to average per stretch (e.g. loss/entropy bonus/impact bonus/distinct_states)")
-    p.add_argument("--labels", nargs="+", help="one label per run directory (default: its name)")
-    return p
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
+    if argv and argv[0] in METRICS_COMMANDS:
+        return metrics_main(argv)
     try:
-        if argv and argv[0] == "summary":
-            a = _summary_parser().parse_args(argv[1:])
-            print(summary_markdown(a.run_dirs, a.labels, max(1, a.windows), a.frames, a.metrics), end="")
-            return 0
-        if argv and argv[0] == "stretches":
-            a = _stretches_parser().parse_args(argv[1:])
-            edges = [parse_frames(e) for e in a.edges]
-            print(stretches_markdown(a.run_dirs, edges, a.metrics, a.labels), end="")
-            return 0
-        if argv and argv[0] == "curves":
-            a = _curves_parser().parse_args(argv[1:])
-            res = learning_curves(a.run_dirs, a.out, a.metric, a.labels, max(1, a.smooth), a.threshold,
-                                  max(0, a.episodes))
-            print(f"wrote {res['path']} and {res['json']}" + (f" and {res['table']}" if "table" in res else ""))
-            return 0
         a = _analyse_parser().parse_args(argv)
         runs = _parse_runs(a.run)
         if a.run.strip().isdigit():  # one index: the single-run layout, files straight in OUT
