@@ -291,32 +291,16 @@ def stretches_markdown(run_dirs: Sequence[str | Path], edges: Sequence[int], met
     """A markdown table of :func:`stretch_means`: one column per stretch of frames, one row per metric and run
     directory (goal reaches first; one row per setting where a directory holds a sweep). ``bonus/KEY`` names
     each run's own bonus metric, as in :func:`summary_markdown`; a key that no run logged is an error."""
-    dirs = _expand_sweeps(run_dirs)
-    if labels is not None and len(labels) != len(dirs):
-        raise ValueError(f"{len(labels)} labels for {len(dirs)} run directories")
+    runs, logged = _run_settings(run_dirs, labels, metrics)
+    tables = [(lab, stretch_means(rows, edges, keys, g), keys) for lab, rows, g, keys in runs]
+    _check_logged({k: any(v is not None for _, t, ks in tables for v in t[ks[j]]) for j, k in enumerate(metrics)},
+                  logged)
     cols = [f"{_frames_label(a)}-{_frames_label(b)}" for a, b in zip(edges, edges[1:])]
-    tables: list[tuple[str, dict[str, list[float | None]], list[str]]] = []
-    logged: set[str] = set()
-    for i, (d, name) in enumerate(dirs):
-        rows = _metrics(d)
-        logged |= {k for r in rows[:50] for k in r}
-        settings = _settings(rows)
-        needs_cfg = any(k.startswith("bonus/") for k in metrics) or any("coefs.bonus_pick" in p for p in settings.values())
-        cfg = run_config(d) if needs_cfg else {}
-        base = labels[i] if labels else name
-        for g, params in settings.items():
-            keys = _resolve_metrics(metrics, cfg, params)
-            lab = _params_label(base, params, cfg.get("bonus", "none")) if len(settings) > 1 else base
-            tables.append((lab, stretch_means(rows, edges, keys, g), keys))
-    missing = [k for j, k in enumerate(metrics) if not any(v is not None for _, t, ks in tables for v in t[ks[j]])]
-    if missing:
-        raise ValueError(f"no run logged {', '.join(missing)}; logged keys: {', '.join(sorted(logged))} "
-                         "(bonus/KEY names each run's own bonus prefix)")
     lines = ["| metric | run | " + " | ".join(cols) + " |", "|---|---|" + "---:|" * len(cols)]
     for j, metric in enumerate(["goal reaches", *metrics]):
+        fmt = (lambda v: f"{v:,.0f}") if j == 0 else (lambda v: f"{v:.3g}")
         for lab, t, keys in tables:
             vals = t["goal reaches"] if j == 0 else t[keys[j - 1]]
-            fmt = (lambda v: f"{v:,.0f}") if j == 0 else (lambda v: f"{v:.3g}")
             lines.append(f"| {metric} | {lab} | " + " | ".join("—" if v is None else fmt(v) for v in vals) + " |")
     return "\n".join(lines) + "\n"
 
@@ -374,21 +358,15 @@ def _setting_label(series: dict[str, Any], g: Any) -> str:
     return _params_label(series["label"], params, series.get("bonus", "none")) if params else f"{series['label']} [setting {g}]"
 
 
-def summary_markdown(run_dirs: Sequence[str | Path], labels: Sequence[str] | None = None, windows: int = 8,
-                     frames: int | None = None, metrics: Sequence[str] = ()) -> str:
-    """A markdown table of :func:`run_summary` per run directory (``frames``: a common span; one row
-    per setting, labelled with its swept values, where a directory holds a sweep), with
-    one more column per key of ``metrics``: its :func:`sixth_means` (``bonus/...`` names the run's
-    own bonus metric; a key that no run logged is an error that lists the logged keys)."""
+def _run_settings(run_dirs: Sequence[str | Path], labels: Sequence[str] | None,
+                  metrics: Sequence[str]) -> tuple[list[tuple[str, list[dict[str, Any]], int, list[str]]], set[str]]:
+    """``(label, rows, setting, metrics resolved to its own bonus)`` per setting of each run directory (a sweep's
+    folder standing for its parts; a directory's settings labelled by their swept values where it holds several),
+    and every key the directories logged, for :func:`_check_logged`."""
     dirs = _expand_sweeps(run_dirs)
     if labels is not None and len(labels) != len(dirs):
         raise ValueError(f"{len(labels)} labels for {len(dirs)} run directories")
-    head = "".join(f" {k}, sixths 1 / 4 / 6 |" for k in metrics)
-    lines = ["| run | frames per seed | successes / training episodes (all seeds) | successes per "
-             f"1/{windows} of the frames | per seed | distinct states per episode, sixths 1 / 4 / 6 "
-             "(episode-weighted) | last eval success, train / held-out levels (per seed) |" + head,
-             "|---|---:|---|---|---|---|---|" + "---|" * len(metrics)]
-    found, logged = {k: False for k in metrics}, set()
+    out, logged = [], set()
     for i, (d, name) in enumerate(dirs):
         rows = _metrics(d)
         logged |= {k for r in rows[:50] for k in r}
@@ -399,23 +377,45 @@ def summary_markdown(run_dirs: Sequence[str | Path], labels: Sequence[str] | Non
         cfg = run_config(d) if needs_cfg else {}
         bonus = cfg.get("bonus", "none")
         for g, params in settings.items():
-            keys = _resolve_metrics(metrics, cfg, params)
-            s = run_summary(rows, windows, frames, g)
             lab = _params_label(base, params, bonus) if len(settings) > 1 else base
-            dist = " / ".join("—" if v is None else f"{v:.0f}" for v in s["distinct_states"])
-            ev = ", ".join("/".join("—" if v is None else f"{v:.2f}" for v in e) for e in s["last_eval"])
-            means = sixth_means(rows, keys, frames, g)
-            extra = ""
-            for k, rk in zip(metrics, keys):
-                found[k] |= any(v is not None for v in means[rk])
-                extra += " " + " / ".join("—" if v is None else f"{v:.3g}" for v in means[rk]) + " |"
-            lines.append(f"| {lab} | {s['frames_per_seed'] / 1e6:.2f}M | {s['successes']:,} / {s['episodes']:,} | "
-                         f"{', '.join(map(str, s['per_window']))} | {', '.join(map(str, s['per_seed']))} | {dist} | "
-                         f"{ev} |" + extra)
+            out.append((lab, rows, g, _resolve_metrics(metrics, cfg, params)))
+    return out, logged
+
+
+def _check_logged(found: dict[str, bool], logged: set[str]) -> None:
+    """Refuse the keys of ``found`` that no run logged (False), listing the keys the runs did log."""
     missing = [k for k, ok in found.items() if not ok]
     if missing:
         raise ValueError(f"no run logged {', '.join(missing)}; logged keys: {', '.join(sorted(logged))} "
                          "(bonus/KEY names each run's own bonus prefix)")
+
+
+def summary_markdown(run_dirs: Sequence[str | Path], labels: Sequence[str] | None = None, windows: int = 8,
+                     frames: int | None = None, metrics: Sequence[str] = ()) -> str:
+    """A markdown table of :func:`run_summary` per run directory (``frames``: a common span; one row
+    per setting, labelled with its swept values, where a directory holds a sweep), with
+    one more column per key of ``metrics``: its :func:`sixth_means` (``bonus/...`` names the run's
+    own bonus metric; a key that no run logged is an error that lists the logged keys)."""
+    runs, logged = _run_settings(run_dirs, labels, metrics)
+    head = "".join(f" {k}, sixths 1 / 4 / 6 |" for k in metrics)
+    lines = ["| run | frames per seed | successes / training episodes (all seeds) | successes per "
+             f"1/{windows} of the frames | per seed | distinct states per episode, sixths 1 / 4 / 6 "
+             "(episode-weighted) | last eval success, train / held-out levels (per seed) |" + head,
+             "|---|---:|---|---|---|---|---|" + "---|" * len(metrics)]
+    found = {k: False for k in metrics}
+    for lab, rows, g, keys in runs:
+        s = run_summary(rows, windows, frames, g)
+        dist = " / ".join("—" if v is None else f"{v:.0f}" for v in s["distinct_states"])
+        ev = ", ".join("/".join("—" if v is None else f"{v:.2f}" for v in e) for e in s["last_eval"])
+        means = sixth_means(rows, keys, frames, g)
+        extra = ""
+        for k, rk in zip(metrics, keys):
+            found[k] |= any(v is not None for v in means[rk])
+            extra += " " + " / ".join("—" if v is None else f"{v:.3g}" for v in means[rk]) + " |"
+        lines.append(f"| {lab} | {s['frames_per_seed'] / 1e6:.2f}M | {s['successes']:,} / {s['episodes']:,} | "
+                     f"{', '.join(map(str, s['per_window']))} | {', '.join(map(str, s['per_seed']))} | {dist} | "
+                     f"{ev} |" + extra)
+    _check_logged(found, logged)
     return "\n".join(lines) + "\n"
 
 
