@@ -303,6 +303,22 @@ def test_summary_metrics_columns_are_sixth_means_and_bonus_names_each_runs_own_p
         C.summary_markdown(dirs, metrics=["bonus/rewrd"])
 
 
+def test_curves_bonus_metric_plots_each_settings_own_bonus(tmp_path):
+    """``curves --metric bonus/KEY``: a RIDE run's ``ride/KEY``; in a program of several bonuses swept by
+    ``coefs.bonus_pick``, each setting's own (setting 1 picks ICM); an unlogged key names the convention."""
+    rows = [{"env_steps": 100 * (i + 1), "run": 0, "setting": g, "params": {"coefs.bonus_pick": float(g)},
+             "ride/impact": 1.0 + i, "icm/impact": 10.0 + i} for g in (0, 1) for i in range(3)]
+    (tmp_path / "a").mkdir()
+    (tmp_path / "a" / "config.json").write_text(json.dumps({"config": {"bonus": "ride+icm"}}))
+    (tmp_path / "a" / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in rows))
+    res = C.learning_curves([tmp_path / "a"], tmp_path / "out", metric="bonus/impact", threshold=11.5)
+    (s,) = res["series"]
+    assert s["metric"][0]["mean"].tolist() == [1.0, 2.0, 3.0] and s["metric"][1]["mean"].tolist() == [10.0, 11.0, 12.0]
+    assert s["frames_to"][0]["frames"] == {0: None} and s["frames_to"][1]["frames"] == {0: 300}
+    with pytest.raises(ValueError, match="bonus/impakt.*own bonus prefix"):
+        C.learning_curves([tmp_path / "a"], tmp_path / "out", metric="bonus/impakt")
+
+
 def test_stretches_sum_goal_reaches_and_average_metrics_between_the_edges(tmp_path, capsys):
     """``stretches``: per stretch (edges[i], edges[i + 1]] of frames, goal reaches summed over seeds and the plain
     mean of each metric's logged values; a stretch past a run's end is None; edges are checked."""

@@ -12,7 +12,9 @@ none), one line per directory labelled ``bonus (algo)`` from its config;
 and, where the runs log it, a second panel with the distinct states per episode
 (``<bonus>/distinct_states``, Fig. 5.5). ``--smooth K`` averages each seed over its last ``K``
 logged points first; ``--episodes E`` instead takes the thesis's rolling mean over each seed's last
-``E`` finished episodes (logs weighted by ``train/episodes``, no point before the first ``E``). A directory literally named ``curves`` must be passed as ``./curves``.
+``E`` finished episodes (logs weighted by ``train/episodes``, no point before the first ``E``). ``--metric
+bonus/KEY`` plots each run's own bonus's ``KEY`` (``ride/impact`` for a RIDE run), as in ``summary`` and
+``stretches``. A directory literally named ``curves`` must be passed as ``./curves``.
 
 What sparse-reward runs did, as one markdown table::
 
@@ -328,6 +330,17 @@ def _resolve_metrics(keys: Sequence[str], cfg: dict[str, Any], params: dict[str,
     return [f"{bonus}/{k[len('bonus/'):]}" if k.startswith("bonus/") else k for k in keys]
 
 
+def _own_metric(fn: Any, rows: list[dict[str, Any]], metric: str, cfg: dict[str, Any],
+                settings: dict[int, dict[str, Any]], *args: Any) -> dict[Any, Any]:
+    """``{setting: fn(rows, key, *args)[setting]}`` with ``key`` the setting's own name for ``metric`` (a
+    leading ``bonus/`` resolved as in :func:`_resolve_metrics`, per setting where a sweep picks the bonus)."""
+    keys = {g: _resolve_metrics([metric], cfg, params)[0] for g, params in settings.items()}
+    out: dict[Any, Any] = {}
+    for key in dict.fromkeys(keys.values()):
+        out.update({g: v for g, v in fn(rows, key, *args).items() if keys.get(int(g)) == key})
+    return dict(sorted(out.items()))
+
+
 def _short(values: np.ndarray) -> list:
     """``values`` as a list with floats to 6 significant digits: the curves are means of float32 metrics, and the
     digits beyond made ``curves.json`` files 3x larger (results folders travel to the GPU machine, 64 MiB at most)."""
@@ -463,19 +476,21 @@ def learning_curves(run_dirs: Sequence[str | Path], out: str | Path, metric: str
         rows = _metrics(d)
         bonus, algo = c.get("bonus", "none"), c.get("algo", "?")
         base = labels[i] if labels else f"{bonus} ({algo})"
-        panels = {"metric": seed_curves(rows, metric, smooth, episodes)}
+        settings = _settings(rows)
+        panels = {"metric": _own_metric(seed_curves, rows, metric, c, settings, smooth, episodes)}
         if threshold is not None:
-            panels["frames_to"] = frames_to(rows, metric, threshold, smooth, episodes)
+            panels["frames_to"] = _own_metric(frames_to, rows, metric, c, settings, threshold, smooth, episodes)
         if bonus != "none":  # every module of a program counts the same states; the first one's metric
             panels["distinct"] = seed_curves(rows, f"{bonus_parts(bonus)[0]}/distinct_states", smooth, episodes)
         series.append({"dir": str(d), "label": base, "bonus": bonus, "algo": algo, "env": c.get("env"),
-                       "settings": _settings(rows), **panels})
+                       "settings": settings, **panels})
     seen_labels = [s["label"] for s in series]
     for s in series:  # the same method twice: tell the directories apart
         if seen_labels.count(s["label"]) > 1 and not labels:
             s["label"] = f"{s['label']} {Path(s['dir']).name}"
     if not any(s["metric"] for s in series):
-        raise ValueError(f"metric {metric!r} is in none of the runs' metrics.jsonl")
+        hint = " (bonus/KEY names each run's own bonus prefix)" if metric.startswith("bonus/") else ""
+        raise ValueError(f"metric {metric!r} is in none of the runs' metrics.jsonl{hint}")
     has_distinct = any(s.get("distinct") for s in series)
     plt = pyplot()
     n_pan = 2 if has_distinct else 1
@@ -534,7 +549,8 @@ def _parser(command: str, description: str, label_default: str = "its name") -> 
 def _curves_parser() -> argparse.ArgumentParser:
     p = _parser("curves", "Learning curves (mean ± std over seeds) of several run directories.", "bonus (algo)")
     p.add_argument("--out", default=".", help="output directory for curves.png / curves.json")
-    p.add_argument("--metric", default="train/success")
+    p.add_argument("--metric", default="train/success",
+                   help="the metric to plot (bonus/KEY: each run's own bonus's, e.g. bonus/impact is ride/impact)")
     p.add_argument("--smooth", type=int, default=1, help="moving average over the last K logged values per seed")
     p.add_argument("--episodes", type=int, default=0,
                    help="instead of --smooth: rolling mean over each seed's last E finished episodes (the "
