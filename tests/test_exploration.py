@@ -257,6 +257,23 @@ def test_fwd_target_grad_scales_only_the_forward_losss_gradient_through_its_targ
 
 
 @pytest.mark.xdist_group("minigrid_batch")
+def test_the_models_log_a_blind_guess_accuracy_and_the_embeddings_scale(minigrid_batch):
+    """``inverse_prior_accuracy`` is the share of the rollout's commonest action (what a blind guess scores)
+    and ``embed_norm`` the mean ``||phi(s)||``; neither changes the loss."""
+    env, params, traj = minigrid_batch
+    m, st = _module("ride", env, params, traj["raw_obs"])
+    hp = types.SimpleNamespace(coefs={"inv_coef": jnp.float32(0.1), "fwd_coef": jnp.float32(10.0),
+                                      "fwd_target_grad": jnp.float32(1.0)})
+    phi = X.StateEmbedding().apply(st["params"]["embed"], traj["raw_obs"][:, 0])
+    losses = jax.jit(lambda p, tr: m.losses(p, st, tr, hp))
+    for actions, share in (([0, 4, 1], 1 / 3), ([2, 2, 1], 2 / 3)):
+        loss, aux = losses(st["params"], {**traj, "action": jnp.array(actions)[:, None], "intrinsic": {}})
+        assert float(aux["inverse_prior_accuracy"]) == pytest.approx(share)
+        assert float(aux["embed_norm"]) == pytest.approx(float(jnp.linalg.norm(phi, axis=-1).mean()), rel=1e-5)
+        assert float(loss) == pytest.approx(float(10 * aux["forward_loss"] + 0.1 * aux["inverse_loss"]), rel=1e-5)
+
+
+@pytest.mark.xdist_group("minigrid_batch")
 def test_bonus_models_start_from_the_original_codes_orthogonal_initialisers(minigrid_batch):
     """As ``src/models.py`` of the RIDE code: orthogonal weights, gain sqrt(2) (ReLU's) for the embedding's
     convolutions and the forward and inverse models' hidden layers, gain 1 for their outputs, zero biases.

@@ -32,6 +32,9 @@ buckets: a state that lands in a bucket holding another evicts it and counts fro
 module reports how often that happens (``count/collision_rate``: steps whose bucket held a
 different state). Every module also logs ``<bonus>/episodic_factor``, the mean ``1/sqrt(N_ep(s'))``
 per step, and RIDE ``ride/impact``, the mean ``||phi(s') - phi(s)||``, the two factors of its reward.
+The embedding's models (RIDE, ICM and the ablations) log their losses, ``inverse_accuracy``, the accuracy a blind
+guess of the rollout's commonest action scores (``inverse_prior_accuracy``: the inverse model's accuracy counts
+the policy's own action frequencies too) and the embedding's scale (``embed_norm``, the mean ``||phi(s)||``).
 
 Traced coefficients (``--coefs``): ``fwd_coef``, ``inv_coef``, ``rnd_coef``, ``int_lr`` (1e-4),
 ``int_max_grad_norm`` (40), and ``fwd_target_grad`` (1): the share of the forward loss's gradient that reaches the
@@ -334,7 +337,12 @@ class ExplorationBonus(IntrinsicReward):
         inv = per_t(optax.softmax_cross_entropy_with_integer_labels(logits, action))
         acc = (jnp.argmax(logits, -1) == action).mean()
         total = _coef(hp, "fwd_coef") * fwd + _coef(hp, "inv_coef") * inv
-        return total, {"forward_loss": fwd, "inverse_loss": inv, "inverse_accuracy": acc}
+        # what a blind guess of the rollout's commonest action scores: inverse_accuracy above it is what the
+        # embedding tells apart; and the embedding's scale, whose shrinking fades RIDE's and ICM's bonuses
+        prior = jax.nn.one_hot(action, self.num_actions).mean(0).max()
+        norm = jax.lax.stop_gradient(jnp.linalg.norm(phi, axis=-1).mean())
+        return total, {"forward_loss": fwd, "inverse_loss": inv, "inverse_accuracy": acc,
+                       "inverse_prior_accuracy": prior, "embed_norm": norm}
 
     def update(self, state: Any, traj: dict[str, Any], hp: Any, key: jax.Array) -> tuple[Any, dict[str, jax.Array]]:
         feats = traj["intrinsic"][self.name]
