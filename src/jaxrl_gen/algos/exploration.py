@@ -337,8 +337,9 @@ class ExplorationBonus(IntrinsicReward):
         inv = per_t(optax.softmax_cross_entropy_with_integer_labels(logits, action))
         acc = (jnp.argmax(logits, -1) == action).mean()
         total = _coef(hp, "fwd_coef") * fwd + _coef(hp, "inv_coef") * inv
-        # what a blind guess of the rollout's commonest action scores: inverse_accuracy above it is what the
-        # embedding tells apart; and the embedding's scale, whose shrinking fades RIDE's and ICM's bonuses
+        # what a blind guess of the rollout's commonest action scores (inverse_accuracy above it is what the
+        # embedding tells apart), and the embedding's scale: with impact, it tells a shrinking embedding from
+        # one turning constant, either of which fades RIDE's bonus
         prior = jax.nn.one_hot(action, self.num_actions).mean(0).max()
         norm = jax.lax.stop_gradient(jnp.linalg.norm(phi, axis=-1).mean())
         return total, {"forward_loss": fwd, "inverse_loss": inv, "inverse_accuracy": acc,
