@@ -170,6 +170,8 @@ def frames_to(rows: list[dict[str, Any]], key: str, threshold: float, smooth: in
     return out
 
 
+_BONUS_KEY_HINT = "bonus/KEY names each run's own bonus prefix"  # in every error about an unlogged metric
+
 SIXTHS = (0, 3, 5)  # the first, fourth ("middle") and last sixth of the frames
 
 
@@ -400,7 +402,7 @@ def _check_logged(found: dict[str, bool], logged: set[str]) -> None:
     missing = [k for k, ok in found.items() if not ok]
     if missing:
         raise ValueError(f"no run logged {', '.join(missing)}; logged keys: {', '.join(sorted(logged))} "
-                         "(bonus/KEY names each run's own bonus prefix)")
+                         f"({_BONUS_KEY_HINT})")
 
 
 def summary_markdown(run_dirs: Sequence[str | Path], labels: Sequence[str] | None = None, windows: int = 8,
@@ -489,7 +491,7 @@ def learning_curves(run_dirs: Sequence[str | Path], out: str | Path, metric: str
         if seen_labels.count(s["label"]) > 1 and not labels:
             s["label"] = f"{s['label']} {Path(s['dir']).name}"
     if not any(s["metric"] for s in series):
-        hint = " (bonus/KEY names each run's own bonus prefix)" if metric.startswith("bonus/") else ""
+        hint = f" ({_BONUS_KEY_HINT})" if metric.startswith("bonus/") else ""
         raise ValueError(f"metric {metric!r} is in none of the runs' metrics.jsonl{hint}")
     has_distinct = any(s.get("distinct") for s in series)
     plt = pyplot()
