@@ -5,7 +5,8 @@
 # warm, finds the runs going on, with no recompile and no resume. Runs, logs and a copy of the code
 # they import live in $STUDY (outside the repo, so the next call's working-tree sync leaves them alone).
 # Each call watches until SECONDS have passed (or every run has ended), then packs what the runs
-# have written so far into $OUT: one runs_<task>.tgz per task (no checkpoints, unless CKPT=1), logs.tgz (each run's
+# have written so far into $OUT: one runs_<task>.tgz per task (no checkpoints, unless CKPT=1; one over the 16 MiB a
+# file may bring back comes as runs_<task>.tgz.00, .01, ...: `cat runs_<task>.tgz.?? | tar xz`), logs.tgz (each run's
 # log and progress.log: every 20 s, GPU utilisation and memory and each run's env_steps), gpu.txt;
 # it also packs every PACK_EVERY s (default 60) while it waits, so a call cut off early still brings them back.
 # A call brings back at most 8 files: a task whose runs had all ended by an earlier call's last pack is not packed
@@ -22,7 +23,7 @@
 # Across leases (a machine is given back after 30 minutes held, and each session has its own):
 #   CKPT=1 packs each run's latest checkpoint into its runs_<task>.tgz as well (where that comes to over the 16 MB a
 #   file may bring back, the checkpoints go one run per runs_<run>.ckpt.tgz instead). Put those tarballs in
-#   CARRY (default .study, an ignored folder) and carry it (with a lean WHEELS folder, to stay under the
+#   CARRY (default .study, an ignored folder; join a split one first: cat runs_<task>.tgz.?? > runs_<task>.tgz) and carry it (with a lean WHEELS folder, to stay under the
 #   64 MiB a call may take): a call that finds a fresh machine unpacks them and resumes each unfinished
 #   run from its checkpoint before it starts any new spec (RESUME_ARGS: flags for those, e.g. --total-steps).
 set -uo pipefail
@@ -79,11 +80,19 @@ if [ $# -gt 0 ] || { ls "${CARRY:-.study}"/runs_*.tgz > /dev/null 2>&1 && ! pgre
   setsid nohup bash "$0" __launch "$@" > /dev/null 2>&1 < /dev/null &
 fi
 running() { [ "$(runs)" -gt 0 ] || pgrep -f "ride_study.sh __launch" > /dev/null; }
-limit=${PACK_LIMIT:-16000000}  # the most bytes one file under $OUT may have and still come back
+limit=${PACK_LIMIT:-16777216}  # the most bytes one file under $OUT may have and still come back (16 MiB)
 tgz() {  # tgz NAME TAR-ARGS...: $OUT/NAME, written aside, then renamed; tar's status 1 (a metrics file grew
   # while it was read) still leaves a whole archive, with that file as far as it had been read
   local name=$1; shift
   tar czf "$OUT/.$name" "$@" 2> /dev/null; [ $? -le 1 ] && mv "$OUT/.$name" "$OUT/$name"
+}
+parts() {  # parts NAME: $OUT/NAME, if over $limit, as NAME.00, NAME.01, ... of at most $limit bytes each (written
+  # aside, then renamed; `cat NAME.?? > NAME` joins them); the parts of an earlier pack go first
+  local f=$OUT/$1 p
+  rm -f "$f".[0-9][0-9]
+  [ -f "$f" ] && [ "$(stat -c %s "$f")" -gt "$limit" ] || return 0
+  split -b "$limit" -d -a 2 "$f" "$OUT/.$1." && rm -f "$f" || return 0
+  for p in "$OUT/.$1".[0-9][0-9]; do mv "$p" "$OUT/${p##*/.}"; done
 }
 pack() {  # pack [final]: what the runs have written so far, into $OUT; a task's .delivered_ marker holds the set
   # of runs a final pack brought back with none of them going, and the task is left out while that set is unchanged
@@ -109,6 +118,7 @@ pack() {  # pack [final]: what the runs have written so far, into $OUT; a task's
       # shellcheck disable=SC2086
       tgz "runs_$task.tgz" -C "$S/runs" --exclude=lock --exclude=checkpoint $dirs
     fi
+    parts "runs_$task.tgz"  # metrics of many runs (one row per update each) can come to over what a file may bring back
     if [ "${CKPT:-0}" = 1 ] && [ -e "$split" ]; then
       for d in $dirs; do
         [ -d "$S/runs/$d/checkpoint" ] && tgz "runs_$d.ckpt.tgz" -C "$S/runs" "$d/checkpoint"

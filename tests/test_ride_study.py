@@ -66,6 +66,27 @@ def test_pack_keeps_tasks_apart_and_splits_checkpoints_over_the_limit(tmp_path):
     assert not list(out0.glob("*.ckpt.tgz"))
 
 
+@pytest.mark.skipif(shutil.which("tar") is None or shutil.which("split") is None, reason="needs tar and split")
+def test_a_metrics_tarball_over_the_limit_comes_back_in_parts_that_join_to_it(tmp_path):
+    study = _study(tmp_path, "study")
+    (study / "runs" / "A-ride" / "metrics.jsonl").write_bytes(os.urandom(5000))  # incompressible: > 2 x 2000
+    out = _pack(tmp_path, ckpt=0, limit=2000, study=study, out_name="o1")
+    parts = sorted(p for p in out.iterdir() if p.name.startswith("runs_A.tgz."))
+    assert [p.name for p in parts] == [f"runs_A.tgz.{i:02d}" for i in range(len(parts))] and len(parts) >= 3
+    assert all(p.stat().st_size <= 2000 for p in parts)
+    assert not (out / "runs_A.tgz").exists() and not list(out.glob(".*"))
+    joined = tmp_path / "joined.tgz"
+    joined.write_bytes(b"".join(p.read_bytes() for p in parts))
+    assert _names(joined) == {"A-ride/metrics.jsonl", "A-none/metrics.jsonl"}
+    assert (out / "runs_A-big.tgz").exists()  # the small task stays one file
+    # the next pack into the same folder, once the run is small again, leaves no stale part behind
+    (study / "runs" / "A-ride" / "metrics.jsonl").write_text('{"update": 0}\n')
+    env = {**os.environ, "STUDY": str(study), "OUT": str(out), "CKPT": "0", "PACK_LIMIT": "2000", "NO_WHEELS": "1"}
+    subprocess.run(["bash", str(SCRIPT), "__pack"], cwd=tmp_path, env=env, check=True, timeout=60)
+    assert not list(out.glob("runs_A.tgz.*")) and _names(out / "runs_A.tgz") == {"A-ride/metrics.jsonl",
+                                                                              "A-none/metrics.jsonl"}
+
+
 @pytest.mark.skipif(shutil.which("tar") is None or shutil.which("pgrep") is None, reason="needs tar and pgrep")
 def test_final_pack_leaves_out_delivered_tasks_until_their_runs_change(tmp_path):
     study = _study(tmp_path, "study")
