@@ -12,7 +12,8 @@
 # A call brings back at most 8 files: a task whose runs had all ended by an earlier call's last pack is not packed
 # again (PACK_ALL=1 packs it anyway), and progress.log says when $OUT holds more than MAX_FILES (default 8).
 # Usage on the device: bash experiments/ride_study.sh SECONDS [CONFIG:METHOD ...]
-#   the specs start in order, at most MAX_RUNNING (default: all) at a time, from a detached launcher
+#   the specs start in order, at most MAX_RUNNING (default 1) at a time, from a detached launcher
+#   (one IMPALA program beside another on one GPU ran at 0.55x of its frames alone, and at 1/6-1/10 beside several: ride.md)
 #   that goes on across calls: give them to the first call only (a later call may add new ones);
 #   a CONFIG:METHOD whose run directory exists is left alone;
 #   STOP=1: SIGTERM every run at SECONDS-60 (each finishes its chunk, writes metrics and a checkpoint).
@@ -54,7 +55,7 @@ import sys; from jaxrl_gen.rundir import RunDir; sys.exit(RunDir(sys.argv[1]).fi
 }
 start() {  # start() WHAT DIR ARG...: when a slot is free, train into DIR with jaxrl_gen.run ARG..., detached
   local what=$1 name; name=$(basename "$2"); shift 2
-  while [ "$(runs)" -ge "${MAX_RUNNING:-99}" ]; do sleep 5; done
+  while [ "$(runs)" -ge "${MAX_RUNNING:-1}" ]; do sleep 5; done
   echo "$(date +%T) $what $name" >> "$S/progress.log"
   setsid nohup python3 -m jaxrl_gen.run "$@" --no-progress >> "$S/runs/logs/$name.log" 2>&1 < /dev/null &
   sleep 2

@@ -6,6 +6,7 @@ import shutil
 import subprocess
 import sys
 import tarfile
+import time
 from pathlib import Path
 
 import pytest
@@ -85,6 +86,31 @@ def test_a_metrics_tarball_over_the_limit_comes_back_in_parts_that_join_to_it(tm
     subprocess.run(["bash", str(SCRIPT), "__pack"], cwd=tmp_path, env=env, check=True, timeout=60)
     assert not list(out.glob("runs_A.tgz.*")) and _names(out / "runs_A.tgz") == {"A-ride/metrics.jsonl",
                                                                               "A-none/metrics.jsonl"}
+
+
+@pytest.mark.skipif(shutil.which("pgrep") is None or shutil.which("setsid") is None, reason="needs pgrep and setsid")
+def test_the_launcher_starts_the_next_spec_only_once_the_last_has_ended(tmp_path):
+    # programs side by side on one GPU made 0.55x the frames of one alone, so by default they run in turn
+    study = tmp_path / "study"
+    (study / "src").mkdir(parents=True)
+    (study / "runs" / "logs").mkdir(parents=True)
+    bin_dir = tmp_path / "bin"
+    bin_dir.mkdir()
+    log = tmp_path / "starts.log"
+    # a stand-in for `python3 -m jaxrl_gen.run ... --out DIR`: notes when it starts and ends, trains for 3 s
+    (bin_dir / "python3").write_text(f'#!/bin/sh\necho "start $(date +%s.%N)" >> {log}\nsleep 3\n'
+                                     f'echo "end $(date +%s.%N)" >> {log}\n')
+    (bin_dir / "python3").chmod(0o755)
+    env = {**os.environ, "STUDY": str(study), "NO_WHEELS": "1", "PATH": f"{bin_dir}:{os.environ['PATH']}"}
+    env.pop("MAX_RUNNING", None)
+    subprocess.run(["bash", str(SCRIPT), "__launch", "a/T1.toml:ride", "a/T2.toml:ride"], cwd=tmp_path, env=env,
+                   check=True, timeout=60)
+    deadline = time.time() + 30
+    while log.read_text().count("end") < 2 and time.time() < deadline:
+        time.sleep(0.5)
+    events = [line.split() for line in log.read_text().splitlines()]
+    assert [e[0] for e in events] == ["start", "end", "start", "end"]
+    assert float(events[2][1]) >= float(events[1][1])
 
 
 @pytest.mark.skipif(shutil.which("tar") is None or shutil.which("pgrep") is None, reason="needs tar and pgrep")
