@@ -13,7 +13,7 @@
 # again (PACK_ALL=1 packs it anyway), and progress.log says when $OUT holds more than MAX_FILES (default 8).
 # Usage on the device: bash experiments/ride_study.sh SECONDS [CONFIG:METHOD ...]
 #   the specs start in order, at most MAX_RUNNING (default 1) at a time, from a detached launcher
-#   (one IMPALA program beside another on one GPU ran at 0.55x of its frames alone, and at 1/6-1/10 beside several: ride.md)
+#   (an IMPALA program beside another on one GPU ran at 0.55x of its frames alone, 1/6-1/10 beside several: ride.md)
 #   that goes on across calls: give them to the first call only (a later call may add new ones);
 #   a CONFIG:METHOD whose run directory exists is left alone;
 #   STOP=1: SIGTERM every run at SECONDS-60 (each finishes its chunk, writes metrics and a checkpoint).
@@ -22,10 +22,10 @@
 #   flax, optax, chex, numpy, matplotlib, pyyaml), so NO_WHEELS=1 is enough; a folder that is carried anyway
 #   (such as the old 7 MB .whl-lean of distrax, no longer imported) is installed and left unused.
 # Across leases (a machine is given back after 30 minutes held, and each session has its own):
-#   CKPT=1 packs each run's latest checkpoint into its runs_<task>.tgz as well (where that comes to over the 16 MB a
+#   CKPT=1 packs each run's latest checkpoint into its runs_<task>.tgz as well (where that comes to over the 16 MiB a
 #   file may bring back, the checkpoints go one run per runs_<run>.ckpt.tgz instead). Put those tarballs in
-#   CARRY (default .study, an ignored folder; join a split one first: cat runs_<task>.tgz.?? > runs_<task>.tgz) and carry it (with a lean WHEELS folder, to stay under the
-#   64 MiB a call may take): a call that finds a fresh machine unpacks them and resumes each unfinished
+#   CARRY (default .study, an ignored folder; join a split one first: cat runs_<task>.tgz.?? > runs_<task>.tgz)
+#   and carry it (with a lean WHEELS folder, to stay under the 64 MiB a call may take): a call that finds a fresh machine unpacks them and resumes each unfinished
 #   run from its checkpoint before it starts any new spec (RESUME_ARGS: flags for those, e.g. --total-steps).
 set -uo pipefail
 cap=$1; shift
