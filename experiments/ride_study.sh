@@ -13,8 +13,8 @@
 # again (PACK_ALL=1 packs it anyway), and progress.log says when $OUT holds more than MAX_FILES (default 8).
 # Usage on the device: bash experiments/ride_study.sh SECONDS [CONFIG:METHOD ...]
 #   the specs start in order, at most MAX_RUNNING (default 1) at a time, from a detached launcher
-#   (an IMPALA program beside another on one GPU ran at 0.55x of its frames alone, 1/6-1/10 beside several: ride.md)
 #   that goes on across calls: give them to the first call only (a later call may add new ones);
+#   (one at a time: an IMPALA program beside another on one GPU made 0.55x its frames alone, ride.md)
 #   a CONFIG:METHOD whose run directory exists is left alone;
 #   STOP=1: SIGTERM every run at SECONDS-60 (each finishes its chunk, writes metrics and a checkpoint).
 #   RUN_ARGS: extra flags for the runs started by this call; NO_WHEELS=1: use the installed packages;
@@ -25,8 +25,9 @@
 #   CKPT=1 packs each run's latest checkpoint into its runs_<task>.tgz as well (where that comes to over the 16 MiB a
 #   file may bring back, the checkpoints go one run per runs_<run>.ckpt.tgz instead). Put those tarballs in
 #   CARRY (default .study, an ignored folder; join a split one first: cat runs_<task>.tgz.?? > runs_<task>.tgz)
-#   and carry it (with a lean WHEELS folder, to stay under the 64 MiB a call may take): a call that finds a fresh machine unpacks them and resumes each unfinished
-#   run from its checkpoint before it starts any new spec (RESUME_ARGS: flags for those, e.g. --total-steps).
+#   and carry it (with a lean WHEELS folder, to stay under the 64 MiB a call may take): a call that finds a
+#   fresh machine unpacks them and resumes each unfinished run from its checkpoint before it starts any new
+#   spec (RESUME_ARGS: flags for those, e.g. --total-steps).
 set -uo pipefail
 cap=$1; shift
 t0=$(date +%s)
