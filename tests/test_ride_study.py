@@ -41,7 +41,7 @@ def _pack(tmp_path: Path, ckpt: int, limit: int, study: Path | None = None, fina
           path: str | None = None, out_name: str | None = None) -> Path:
     study = study or _study(tmp_path, f"study{ckpt}")
     out = tmp_path / (out_name or f"out{ckpt}")
-    out.mkdir()
+    out.mkdir(exist_ok=True)  # an existing one: the next pack into the same $OUT
     env = {**os.environ, "STUDY": str(study), "OUT": str(out), "CKPT": str(ckpt), "PACK_LIMIT": str(limit),
            "NO_WHEELS": "1", "PATH": path or os.environ["PATH"]}
     r = subprocess.run(["bash", str(SCRIPT), "__pack", *(["final"] if final else [])], cwd=tmp_path, env=env,
@@ -82,8 +82,7 @@ def test_a_metrics_tarball_over_the_limit_comes_back_in_parts_that_join_to_it(tm
     assert (out / "runs_A-big.tgz").exists()  # the small task stays one file
     # the next pack into the same folder, once the run is small again, leaves no stale part behind
     (study / "runs" / "A-ride" / "metrics.jsonl").write_text('{"update": 0}\n')
-    env = {**os.environ, "STUDY": str(study), "OUT": str(out), "CKPT": "0", "PACK_LIMIT": "2000", "NO_WHEELS": "1"}
-    subprocess.run(["bash", str(SCRIPT), "__pack"], cwd=tmp_path, env=env, check=True, timeout=60)
+    _pack(tmp_path, ckpt=0, limit=2000, study=study, out_name="o1")
     assert not list(out.glob("runs_A.tgz.*")) and _names(out / "runs_A.tgz") == {"A-ride/metrics.jsonl",
                                                                               "A-none/metrics.jsonl"}
 
