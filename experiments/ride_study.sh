@@ -84,16 +84,19 @@ fi
 running() { [ "$(runs)" -gt 0 ] || pgrep -f "ride_study.sh __launch" > /dev/null; }
 limit=${PACK_LIMIT:-16777216}  # the most bytes one file under $OUT may have and still come back (16 MiB)
 tgz() {  # tgz NAME TAR-ARGS...: $OUT/NAME, written aside, then renamed; tar's status 1 (a metrics file grew
-  # while it was read) still leaves a whole archive, with that file as far as it had been read
-  local name=$1; shift
-  tar czf "$OUT/.$name" "$@" 2> /dev/null; [ $? -le 1 ] && mv "$OUT/.$name" "$OUT/$name"
+  # while it was read) still leaves a whole archive, with that file as far as it had been read; on a worse status
+  # the aside file goes and an earlier pack's $OUT/NAME stays
+  local name=$1 rc; shift
+  tar czf "$OUT/.$name" "$@" 2> /dev/null; rc=$?
+  if [ "$rc" -le 1 ]; then mv "$OUT/.$name" "$OUT/$name"; else rm -f "$OUT/.$name"; fi
 }
 parts() {  # parts NAME: $OUT/NAME, if over $limit, as NAME.00, NAME.01, ... of at most $limit bytes each (written
   # aside, then renamed; `cat NAME.?? > NAME` joins them); the parts of an earlier pack go first
   local f=$OUT/$1 p
   rm -f "$f".[0-9][0-9]
   [ -f "$f" ] && [ "$(stat -c %s "$f")" -gt "$limit" ] || return 0
-  split -b "$limit" -d -a 2 "$f" "$OUT/.$1." && rm -f "$f" || return 0
+  split -b "$limit" -d -a 2 "$f" "$OUT/.$1." || { rm -f "$OUT/.$1".[0-9][0-9]; return 0; }  # whole file kept
+  rm -f "$f"
   for p in "$OUT/.$1".[0-9][0-9]; do mv "$p" "$OUT/${p##*/.}"; done
 }
 pack() {  # pack [final]: what the runs have written so far, into $OUT; a task's .delivered_ marker holds the set
