@@ -155,7 +155,6 @@ def test_pack_keeps_an_archive_when_tar_says_a_file_changed(tmp_path):
     assert _names(out / "runs_A.tgz") == {"A-ride/metrics.jsonl", "A-none/metrics.jsonl"}
 
 
-
 def _failing(bin_dir: Path, tool: str, status: int) -> str:
     """A PATH whose TOOL does its work, then exits with STATUS (a disk that filled up midway, say)."""
     bin_dir.mkdir(exist_ok=True)
@@ -173,7 +172,7 @@ def test_a_failed_tar_or_split_leaves_no_temporary_file_and_keeps_the_last_good_
     _pack(tmp_path, ckpt=0, limit=10**9, study=study, path=_failing(tmp_path / "bin_tar", "tar", 2))
     assert not [p.name for p in out.iterdir() if p.name.startswith(".")]
     assert (out / "runs_A.tgz").read_bytes() == good  # tar's status 2: the archive it wrote is not trusted
-    # split fails midway: no part comes back, the whole archive stays
+    # split writes its parts, then fails: no part comes back, the whole archive stays
     out2 = _pack(tmp_path, ckpt=0, limit=50, study=study, out_name="out_split",
                  path=_failing(tmp_path / "bin_split", "split", 1))
     assert not [p.name for p in out2.iterdir() if p.name.startswith(".") or p.name.startswith("runs_A.tgz.")]
