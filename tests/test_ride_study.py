@@ -143,24 +143,21 @@ def test_a_run_named_with_a_plus_counts_as_going_while_it_trains(tmp_path):
     assert "A-ride+icm/metrics.jsonl" in _names(out / "runs_A.tgz")
 
 
+def _failing(bin_dir: Path, tool: str, status: int) -> str:
+    """A PATH whose TOOL does its work, then exits with STATUS (a file that grew while read, a disk that filled up
+    midway); a real failure of the tool keeps its own status."""
+    bin_dir.mkdir(exist_ok=True)
+    (bin_dir / tool).write_text(f'#!/bin/sh\n{shutil.which(tool)} "$@" || exit $?\nexit {status}\n')
+    (bin_dir / tool).chmod(0o755)
+    return f"{bin_dir}:{os.environ['PATH']}"
+
+
 @pytest.mark.skipif(shutil.which("tar") is None, reason="needs tar")
 def test_pack_keeps_an_archive_when_tar_says_a_file_changed(tmp_path):
     # GNU tar exits 1 when a file grew while it was read (a run appending to metrics.jsonl); the archive is whole
-    bin_dir = tmp_path / "bin"
-    bin_dir.mkdir()
-    (bin_dir / "tar").write_text(f'#!/bin/sh\n{shutil.which("tar")} "$@" || exit $?\nexit 1\n')
-    (bin_dir / "tar").chmod(0o755)
-    out = _pack(tmp_path, ckpt=0, limit=10**9, path=f"{bin_dir}:{os.environ['PATH']}")
+    out = _pack(tmp_path, ckpt=0, limit=10**9, path=_failing(tmp_path / "bin", "tar", 1))
     assert {p.name for p in out.iterdir()} == {"gpu.txt", "logs.tgz", "runs_A.tgz", "runs_A-big.tgz"}
     assert _names(out / "runs_A.tgz") == {"A-ride/metrics.jsonl", "A-none/metrics.jsonl"}
-
-
-def _failing(bin_dir: Path, tool: str, status: int) -> str:
-    """A PATH whose TOOL does its work, then exits with STATUS (a disk that filled up midway, say)."""
-    bin_dir.mkdir(exist_ok=True)
-    (bin_dir / tool).write_text(f'#!/bin/sh\n{shutil.which(tool)} "$@"\nexit {status}\n')
-    (bin_dir / tool).chmod(0o755)
-    return f"{bin_dir}:{os.environ['PATH']}"
 
 
 @pytest.mark.skipif(shutil.which("tar") is None or shutil.which("split") is None, reason="needs tar and split")
