@@ -352,6 +352,16 @@ def test_stretches_sum_goal_reaches_and_average_metrics_between_the_edges(tmp_pa
     with pytest.raises(ValueError, match="no run logged bonus/impakt"):
         C.stretches_markdown([tmp_path / "a"], [0, 100], ["bonus/impakt"])
     assert A.main(["stretches", str(tmp_path / "a"), "--edges", "0", "1x"]) == 2
+    # --per-seed: the same stretches, one row per run of the directory (these rows log no seed: the run index)
+    assert A.main(["stretches", str(tmp_path / "a"), "--edges", "0", "100", "300", "1k", "--metrics",
+                   "bonus/impact", "--labels", "RIDE", "--per-seed"]) == 0
+    assert capsys.readouterr().out.splitlines()[2:] == [
+        "| goal reaches | RIDE seed 0 | 1 | 3 | 0 |", "| goal reaches | RIDE seed 1 | 0 | 1 | — |",
+        "| bonus/impact | RIDE seed 0 | 1 | — | 7 |", "| bonus/impact | RIDE seed 1 | 3 | 5 | — |"]
+    seeded = [{**r, "seed": 40 + r["run"]} for r in rows]
+    (tmp_path / "a" / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in seeded))
+    table = C.stretches_markdown([tmp_path / "a"], [0, 1000], [], ["RIDE"], per_seed=True)
+    assert table.splitlines()[2:] == ["| goal reaches | RIDE seed 40 | 4 |", "| goal reaches | RIDE seed 41 | 1 |"]
 
 
 def test_summary_of_a_sweep_directory_has_one_row_per_setting(tmp_path, capsys):

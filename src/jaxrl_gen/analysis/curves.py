@@ -30,9 +30,10 @@ Runs compared over the same stretches of frames, as one markdown table::
 
     python -m jaxrl_gen.analysis.exploration stretches RUN_DIR [RUN_DIR ...] --edges 0 1M 3M 8M 20M
                                              [--metrics loss/entropy bonus/impact ...] [--labels A B ...]
+                                             [--per-seed]
 
 prints, per stretch between consecutive edges, each run's goal reaches and the mean of each metric
-(:func:`stretch_means`), one row per metric and run.
+(:func:`stretch_means`), one row per metric and run (``--per-seed``: and per seed of a directory).
 
 :func:`learning_curves`, :func:`summary_markdown` and :func:`stretches_markdown` are the same as functions.
 """
@@ -291,11 +292,16 @@ def _frames_label(f: int) -> str:
 
 
 def stretches_markdown(run_dirs: Sequence[str | Path], edges: Sequence[int], metrics: Sequence[str] = (),
-                       labels: Sequence[str] | None = None) -> str:
+                       labels: Sequence[str] | None = None, per_seed: bool = False) -> str:
     """A markdown table of :func:`stretch_means`: one column per stretch of frames, one row per metric and run
-    directory (goal reaches first; one row per setting where a directory holds a sweep). ``bonus/KEY`` names
-    each run's own bonus metric, as in :func:`summary_markdown`; a key that no run logged is an error."""
+    directory (goal reaches first; one row per setting where a directory holds a sweep). ``per_seed`` splits
+    each of those rows into one per run of the directory (``LABEL seed S``), so seeds trained as one program
+    can be read side by side. ``bonus/KEY`` names each run's own bonus metric, as in :func:`summary_markdown`;
+    a key that no run logged is an error."""
     runs, logged = _run_settings(run_dirs, labels, metrics)
+    if per_seed:
+        runs = [(f"{lab} seed {_seed_of(part)}", part, g, keys) for lab, rows, g, keys in runs
+                for part in _split_runs([r for r in rows if r.get("setting", 0) == g])]
     tables = [(lab, stretch_means(rows, edges, keys, g), keys) for lab, rows, g, keys in runs]
     _check_logged({k: any(v is not None for _, t, ks in tables for v in t[ks[j]]) for j, k in enumerate(metrics)},
                   logged)
@@ -307,6 +313,19 @@ def stretches_markdown(run_dirs: Sequence[str | Path], edges: Sequence[int], met
             vals = t["goal reaches"] if j == 0 else t[keys[j - 1]]
             lines.append(f"| {metric} | {lab} | " + " | ".join("—" if v is None else fmt(v) for v in vals) + " |")
     return "\n".join(lines) + "\n"
+
+
+def _split_runs(rows: list[dict[str, Any]]) -> list[list[dict[str, Any]]]:
+    """``rows`` grouped by their ``run`` index (0 where absent), in the order of the index."""
+    groups: dict[int, list[dict[str, Any]]] = {}
+    for r in rows:
+        groups.setdefault(int(r.get("run", 0)), []).append(r)
+    return [groups[k] for k in sorted(groups)]
+
+
+def _seed_of(rows: list[dict[str, Any]]) -> Any:
+    """The seed the rows of one run logged (its ``run`` index where they logged none)."""
+    return rows[0].get("seed", rows[0].get("run", 0))
 
 
 def parse_frames(text: str) -> int:
@@ -579,6 +598,8 @@ def _stretches_parser() -> argparse.ArgumentParser:
                    help="increasing frame counts per seed that bound the stretches (e.g. 0 1M 3M 8M 2e7)")
     p.add_argument("--metrics", nargs="+", default=[], metavar="KEY",
                    help="metrics to average per stretch (e.g. loss/entropy bonus/impact bonus/distinct_states)")
+    p.add_argument("--per-seed", action="store_true",
+                   help="one row per run (seed) of each directory instead of its seeds pooled")
     return p
 
 
@@ -594,7 +615,8 @@ def metrics_main(argv: Sequence[str]) -> int:
         if name == "summary":
             print(summary_markdown(a.run_dirs, a.labels, max(1, a.windows), a.frames, a.metrics), end="")
         elif name == "stretches":
-            print(stretches_markdown(a.run_dirs, [parse_frames(e) for e in a.edges], a.metrics, a.labels), end="")
+            print(stretches_markdown(a.run_dirs, [parse_frames(e) for e in a.edges], a.metrics, a.labels,
+                                     a.per_seed), end="")
         else:
             res = learning_curves(a.run_dirs, a.out, a.metric, a.labels, max(1, a.smooth), a.threshold,
                                   max(0, a.episodes))
