@@ -19,11 +19,17 @@ def _names(path: Path) -> set[str]:
         return {m.name for m in t.getmembers() if m.isfile()}
 
 
-def _study(tmp_path: Path, name: str) -> Path:
+def _empty_study(tmp_path: Path, name: str) -> Path:
+    """A study folder already set up (its `src/` there: no install, no GPU monitor) with no runs yet."""
     study = tmp_path / name
-    (study / "src").mkdir(parents=True)  # a study already set up: no install, no GPU monitor
+    (study / "src").mkdir(parents=True)
     (study / "runs" / "logs").mkdir(parents=True)
-    (study / "gpu.txt").write_text("no GPU\n")
+    return study
+
+
+def _study(tmp_path: Path, name: str) -> Path:
+    study = _empty_study(tmp_path, name)
+    (study / "gpu.txt").write_text("no GPU\n")  # what the set-up writes and a pack copies
     (study / "progress.log").write_text("")
     # task "A" has two runs; "A-big" is another task whose name starts with A's
     for run, size in (("A-ride", 3000), ("A-none", 3000), ("A-big-ride", 10)):
@@ -90,9 +96,7 @@ def test_a_metrics_tarball_over_the_limit_comes_back_in_parts_that_join_to_it(tm
 @pytest.mark.skipif(shutil.which("pgrep") is None or shutil.which("setsid") is None, reason="needs pgrep and setsid")
 def test_the_launcher_starts_the_next_spec_only_once_the_last_has_ended(tmp_path):
     # programs side by side on one GPU made 0.55x the frames of one alone, so by default they run in turn
-    study = tmp_path / "study"
-    (study / "src").mkdir(parents=True)
-    (study / "runs" / "logs").mkdir(parents=True)
+    study = _empty_study(tmp_path, "study")
     bin_dir = tmp_path / "bin"
     bin_dir.mkdir()
     log = tmp_path / "starts.log"
