@@ -242,6 +242,19 @@ def test_initialising_many_runs_does_not_deadlock_the_cpu():
     assert r.returncode == 0 and "done" in r.stdout, r.stderr[-2000:]
 
 
+def test_resume_with_actor_lag_restores_the_acting_params(tmp_path):
+    """The ring of lagged acting params is checkpointed: an interrupted actor_lag run resumes to the
+    uninterrupted run's numbers."""
+    cfg = tiny(algo="impala", num_epochs=1, num_minibatches=1, actor_lag=2, total_steps=4 * 8 * 4)
+    train_run(cfg, tmp_path / "full", progress=False)
+    assert train_run(cfg, tmp_path / "part", progress=False, stop_after_chunks=1).interrupted
+    train_run(cfg, tmp_path / "part", resume=True, progress=False)
+    a, b = _rows(tmp_path / "full"), _rows(tmp_path / "part")
+    assert len(a) == len(b) == 4 and any(r["loss/approx_kl"] > 1e-6 for r in a)
+    for ra, rb in zip(a, b):
+        assert {k: v for k, v in ra.items() if v is not None} == {k: v for k, v in rb.items() if v is not None}
+
+
 def test_resume_with_larger_total_steps_extends_a_finished_run(tmp_path):
     """--resume DIR --total-steps N continues a finished constant-lr run to N steps, with the same
     metrics as a run started with N; a shrinking budget, a decaying schedule and any other option

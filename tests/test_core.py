@@ -480,3 +480,32 @@ def test_vtrace_from_the_loss_forward_equals_a_separate_targets_pass(cell):
         np.testing.assert_allclose(x, y, rtol=2e-5, atol=1e-6)
     np.testing.assert_allclose(ma["loss/policy"], mb["loss/policy"], rtol=1e-4, atol=1e-6)
     assert not _same(a.params, s.params)
+
+
+def test_actor_lag_acts_with_the_params_from_lag_updates_back():
+    """actor_lag L: rollout u acts with the learner's params from before update u - L (the initial ones
+    before that), so the one-pass IMPALA update, exactly on-policy without a lag (importance ratio 1, KL 0),
+    sees its ratio move once the acting params trail the learner's."""
+    lag, n_up = 2, 5
+    kl = {}
+    for L in (0, lag):
+        cfg = tiny(algo="impala", num_seeds=1, num_epochs=1, num_minibatches=1, actor_lag=L)
+        trainer = Trainer(cfg)
+        hp = jax.tree_util.tree_map(lambda x: x[0], batch_hparams(cfg))
+        s = jax.tree_util.tree_map(lambda x: x[0], trainer.init(run_keys(cfg), batch_hparams(cfg)))
+        assert (s.actor_params is None) == (L == 0)
+        step, history, kl[L] = jax.jit(trainer.update_step), [], []
+        for u in range(n_up):
+            history.append(s.params)
+            acting, _ = trainer._acting_params(s)
+            assert _same(acting, history[max(u - L, 0)])
+            s, m = step(s, hp, jnp.int32(u))
+            kl[L].append(float(m["loss/approx_kl"]))
+    np.testing.assert_allclose(kl[0], 0.0, atol=1e-6)
+    assert abs(kl[lag][0]) < 1e-6  # update 0 learns from the initial params' own rollout
+    assert min(kl[lag][1:]) > 1e-6
+
+
+def test_actor_lag_must_be_non_negative():
+    with pytest.raises(ConfigError, match="actor_lag"):
+        Trainer(tiny(actor_lag=-1))

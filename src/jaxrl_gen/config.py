@@ -107,6 +107,10 @@ class Config:
     policy_loss: str = _f("clip", "clipped surrogate (PPO) or plain policy gradient (A2C/IMPALA)",
                           choices=("clip", "pg"))
     value_clip: bool = _f(True, "clip the value loss around the rollout values")
+    actor_lag: int = _f(0, "updates the acting policy trails the learner: rollout u acts with the params from before "
+                        "update u - actor_lag (0 = on-policy, the learner's own). Stands in for the queue of an "
+                        "asynchronous learner such as TorchBeast's (40 actors, 4 learner threads in the RIDE code); the "
+                        "bootstrap values are the learner's, and V-trace or PPO's ratio corrects for the lag")
     loss_sum_time: bool = _f(False, "scale the policy, value and entropy losses by the rollout length T: a sum over "
                              "time of the mean over envs, as the RIDE code computes them (TorchBeast sums over the "
                              "envs too), not a mean over both; the gradient is T times larger, which matters against "

@@ -104,6 +104,9 @@ class TrainState:
     adv_var: jax.Array  # moving average of the rollouts' advantage variance, not bias-corrected (adv_std_decay)
     key: jax.Array
     update: jax.Array
+    # the learner's params before each of the last actor_lag updates, [actor_lag, ...] per leaf, as a ring
+    # indexed by update % actor_lag; None without actor_lag
+    actor_params: Any = None
 
 
 def global_norm(tree: Any) -> jax.Array:
@@ -226,7 +229,23 @@ class Trainer:
             mix_stats=RunningStats.create(()), mix_acc=jnp.zeros(self.cfg.num_envs),
             adv_var=jnp.zeros(()), key=k_run,
             update=jnp.zeros((), jnp.int32),
+            actor_params=self._ring(params) if self.cfg.actor_lag else None,
         )
+
+    def _ring(self, params: dict) -> dict:
+        """``actor_lag`` copies of the initial params: the acting policy of the first updates."""
+        return jax.tree_util.tree_map(lambda x: jnp.broadcast_to(x, (self.cfg.actor_lag,) + x.shape), params)
+
+    def _acting_params(self, state: TrainState) -> tuple[dict, TrainState]:
+        """The params this update's rollout acts with: the learner's own, or with ``actor_lag`` L those from
+        before update ``u - L`` (the initial ones for ``u < L``), whose ring slot then takes the learner's current
+        params."""
+        if not self.cfg.actor_lag:
+            return state.params, state
+        slot = state.update % self.cfg.actor_lag
+        acting = jax.tree_util.tree_map(lambda r: r[slot], state.actor_params)
+        ring = jax.tree_util.tree_map(lambda r, p: r.at[slot].set(p), state.actor_params, state.params)
+        return acting, state.replace(actor_params=ring)
 
     def _init_runs(self, keys: jax.Array, hp: HParams) -> TrainState:
         """Every run's initial state, one run after another (``lax.map``), not vmapped: the vmapped
@@ -251,8 +270,11 @@ class Trainer:
         slots = -(-self.cfg.num_steps // max(max_steps, 1))
         return slots if slots < self.cfg.num_steps else None
 
-    def _rollout(self, state: TrainState, hp: HParams):
+    def _rollout(self, state: TrainState, hp: HParams, acting: dict | None = None):
+        """T steps of every env, acting with ``acting`` (default: the learner's params); the values that
+        bootstrap truncations and the rollout's end are the learner's."""
         cfg, net = self.cfg, self.net
+        acting = state.params if acting is None else acting
         keep_next = bool(self.algo.intrinsic)
         slots = self.bootstrap_slots
         n, rows = cfg.num_envs, jnp.arange(cfg.num_envs)
@@ -261,7 +283,7 @@ class Trainer:
             s, key, buf, pool = carry
             key, k_act, k_env = jax.random.split(key, 3)
             obs_in = self._prep_obs(s.obs_stats, s.obs)
-            net_carry, out = net.apply(s.params, s.carry, obs_in, s.reset)
+            net_carry, out = net.apply(acting, s.carry, obs_in, s.reset)
             dist = net.dist(out.dist_params)
             action = dist.sample(seed=k_act)
             logp = dist.log_prob(action)
@@ -586,7 +608,8 @@ class Trainer:
 
     def update_step(self, state: TrainState, hp: HParams, update: jax.Array):
         """One update of one run. ``update`` is the (unbatched) update index."""
-        state, traj = self._rollout(state, hp)
+        acting, state = self._acting_params(state)
+        state, traj = self._rollout(state, hp, acting)
         key, k_phase, k_intr = jax.random.split(state.key, 3)
         state = state.replace(key=key)
         metrics: dict[str, jax.Array] = {}

@@ -85,6 +85,8 @@ def validate(cfg: Config, algorithm: Any = None) -> None:
                  "value_epochs", "value_every"):
         if getattr(cfg, name) < 1:
             raise ConfigError(f"option {name!r} must be >= 1, got {getattr(cfg, name)}")
+    if cfg.actor_lag < 0:
+        raise ConfigError(f"option 'actor_lag' must be >= 0 (0 = act with the learner's params), got {cfg.actor_lag}")
     if cfg.target_kl < 0:
         raise ConfigError(f"option 'target_kl' must be >= 0 (0 = off), got {cfg.target_kl}")
     if cfg.level_pool < 0:
