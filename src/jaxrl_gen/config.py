@@ -109,8 +109,10 @@ class Config:
     value_clip: bool = _f(True, "clip the value loss around the rollout values")
     actor_lag: int = _f(0, "updates the acting policy trails the learner: rollout u acts with the params from before "
                         "update u - actor_lag (0 = on-policy, the learner's own). Stands in for the queue of an "
-                        "asynchronous learner such as TorchBeast's (40 actors, 4 learner threads in the RIDE code); the "
-                        "bootstrap values are the learner's, and V-trace or PPO's ratio corrects for the lag")
+                        "asynchronous learner such as TorchBeast's (40 actors, 4 learner threads in the RIDE code). The "
+                        "values that bootstrap truncations and the rollout's end are the learner's; V-trace recomputes "
+                        "the others with the learner's params, GAE keeps the acting policy's; V-trace's or PPO's "
+                        "ratio corrects for the lag")
     loss_sum_time: bool = _f(False, "scale the policy, value and entropy losses by the rollout length T: a sum over "
                              "time of the mean over envs, as the RIDE code computes them (TorchBeast sums over the "
                              "envs too), not a mean over both; the gradient is T times larger, which matters against "
