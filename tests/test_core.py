@@ -506,6 +506,39 @@ def test_actor_lag_acts_with_the_params_from_lag_updates_back():
     assert min(kl[lag][1:]) > 1e-6
 
 
+def test_actor_lag_spread_gives_each_block_of_envs_the_params_of_its_own_age():
+    """actor_lag_spread with L blocks: at update u block j - 1 of the envs acts with the params from before
+    update u - j, and its network step is that of those params alone on its envs."""
+    lag, n_up = 2, 4
+    cfg = tiny(algo="impala", num_seeds=1, num_epochs=1, num_minibatches=1, actor_lag=lag, actor_lag_spread=True)
+    trainer = Trainer(cfg)
+    hp = jax.tree_util.tree_map(lambda x: x[0], batch_hparams(cfg))
+    s = jax.tree_util.tree_map(lambda x: x[0], trainer.init(run_keys(cfg), batch_hparams(cfg)))
+    step, history = jax.jit(trainer.update_step), []
+    for u in range(n_up):
+        history.append(s.params)
+        acting, _ = trainer._acting_params(s)
+        for j in range(1, lag + 1):
+            assert _same(jax.tree_util.tree_map(lambda x: x[j - 1], acting), history[max(u - j, 0)])
+        s, _ = step(s, hp, jnp.int32(u))
+    n, block = cfg.num_envs, cfg.num_envs // lag
+    obs = s.obs.astype(jnp.float32)
+    carry, out = trainer._act(acting, s.carry, obs, s.reset)
+    for j in range(lag):
+        p = jax.tree_util.tree_map(lambda x: x[j], acting)
+        carry_j, out_j = trainer.net.apply(p, s.carry, obs, s.reset)
+        rows = slice(j * block, (j + 1) * block)
+        for a, b in zip(jax.tree_util.tree_leaves((carry, out)), jax.tree_util.tree_leaves((carry_j, out_j))):
+            np.testing.assert_allclose(a[rows], b[rows], rtol=1e-5, atol=1e-6)
+    assert not _same(history[n_up - 1], history[n_up - 2]) and n % lag == 0
+
+
 def test_actor_lag_must_be_non_negative():
     with pytest.raises(ConfigError, match="actor_lag"):
         Trainer(tiny(actor_lag=-1))
+
+
+@pytest.mark.parametrize("lag", [0, 3])
+def test_actor_lag_spread_needs_a_lag_that_divides_the_envs(lag):
+    with pytest.raises(ConfigError, match="actor_lag_spread.*num_envs"):
+        Trainer(tiny(actor_lag=lag, actor_lag_spread=True, num_envs=4))

@@ -113,6 +113,10 @@ class Config:
                         "values that bootstrap truncations and the rollout's end are the learner's; V-trace recomputes "
                         "the others with the learner's params, GAE keeps the acting policy's; V-trace's or PPO's "
                         "ratio corrects for the lag")
+    actor_lag_spread: bool = _f(False, "with actor_lag L, spread the lag over the envs instead: the envs split into L "
+                                "equal blocks and block j (1..L) acts with the params from before update u - j, so "
+                                "one rollout mixes policies of L ages (mean lag (L + 1) / 2), as an asynchronous "
+                                "learner's batch mixes unrolls of different staleness; num_envs must divide by L")
     loss_sum_time: bool = _f(False, "scale the policy, value and entropy losses by the rollout length T: a sum over "
                              "time of the mean over envs, as the RIDE code computes them (TorchBeast sums over the "
                              "envs too), not a mean over both; the gradient is T times larger, which matters against "

@@ -239,11 +239,17 @@ class Trainer:
     def _acting_params(self, state: TrainState) -> tuple[dict, TrainState]:
         """The params this update's rollout acts with: the learner's own, or with ``actor_lag`` L those from
         before update ``u - L`` (the initial ones for ``u < L``), whose ring slot then takes the learner's current
-        params."""
+        params. With ``actor_lag_spread``, a stack of L of them, ``[L, ...]`` per leaf: one per block of envs,
+        the j-th from before update ``u - j``."""
         if not self.cfg.actor_lag:
             return state.params, state
-        slot = state.update % self.cfg.actor_lag
-        acting = jax.tree_util.tree_map(lambda r: r[slot], state.actor_params)
+        lag = self.cfg.actor_lag
+        slot = state.update % lag
+        if self.cfg.actor_lag_spread:  # block j - 1 takes the params from before update u - j, slot (u - j) % L
+            slots = (state.update - jnp.arange(1, lag + 1)) % lag
+            acting = jax.tree_util.tree_map(lambda r: r[slots], state.actor_params)
+        else:
+            acting = jax.tree_util.tree_map(lambda r: r[slot], state.actor_params)
         ring = jax.tree_util.tree_map(lambda r, p: r.at[slot].set(p), state.actor_params, state.params)
         return acting, state.replace(actor_params=ring)
 
@@ -255,6 +261,17 @@ class Trainer:
         return jax.lax.map(lambda a: self._init(*a), (keys, hp))
 
     # ---------------------------------------------------------------- rollout
+    def _act(self, acting: dict, carry: Any, obs: jax.Array, reset: jax.Array):
+        """One network step of every env with the acting params: one set, or with ``actor_lag_spread`` a stack of
+        L, each applied to its block of ``num_envs / L`` consecutive envs."""
+        if not self.cfg.actor_lag_spread:
+            return self.net.apply(acting, carry, obs, reset)
+        lag = self.cfg.actor_lag
+        split = lambda x: x.reshape((lag, x.shape[0] // lag) + x.shape[1:])
+        join = lambda x: x.reshape((-1,) + x.shape[2:])
+        blocks = jax.vmap(self.net.apply)(acting, *jax.tree_util.tree_map(split, (carry, obs, reset)))
+        return jax.tree_util.tree_map(join, blocks)
+
     @property
     def bootstrap_slots(self) -> int | None:
         """Truncations one env can have in a rollout, ``ceil(T / max_steps)`` (an episode that
@@ -283,7 +300,7 @@ class Trainer:
             s, key, buf, pool = carry
             key, k_act, k_env = jax.random.split(key, 3)
             obs_in = self._prep_obs(s.obs_stats, s.obs)
-            net_carry, out = net.apply(acting, s.carry, obs_in, s.reset)
+            net_carry, out = self._act(acting, s.carry, obs_in, s.reset)
             dist = net.dist(out.dist_params)
             action = dist.sample(seed=k_act)
             logp = dist.log_prob(action)

@@ -87,6 +87,9 @@ def validate(cfg: Config, algorithm: Any = None) -> None:
             raise ConfigError(f"option {name!r} must be >= 1, got {getattr(cfg, name)}")
     if cfg.actor_lag < 0:
         raise ConfigError(f"option 'actor_lag' must be >= 0 (0 = act with the learner's params), got {cfg.actor_lag}")
+    if cfg.actor_lag_spread and (cfg.actor_lag < 1 or cfg.num_envs % cfg.actor_lag):
+        raise ConfigError(f"option 'actor_lag_spread' needs actor_lag >= 1 dividing num_envs (the envs split into "
+                          f"actor_lag blocks), got actor_lag {cfg.actor_lag} and num_envs {cfg.num_envs}")
     if cfg.target_kl < 0:
         raise ConfigError(f"option 'target_kl' must be >= 0 (0 = off), got {cfg.target_kl}")
     if cfg.level_pool < 0:
