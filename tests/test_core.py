@@ -521,7 +521,8 @@ def test_actor_lag_spread_gives_each_block_of_envs_the_params_of_its_own_age():
         for j in range(1, lag + 1):
             assert _same(jax.tree_util.tree_map(lambda x: x[j - 1], acting), history[max(u - j, 0)])
         s, _ = step(s, hp, jnp.int32(u))
-    n, block = cfg.num_envs, cfg.num_envs // lag
+    block = cfg.num_envs // lag
+    assert not _same(*(jax.tree_util.tree_map(lambda x, j=j: x[j], acting) for j in range(lag)))  # blocks differ
     obs = s.obs.astype(jnp.float32)
     carry, out = trainer._act(acting, s.carry, obs, s.reset)
     for j in range(lag):
@@ -530,7 +531,6 @@ def test_actor_lag_spread_gives_each_block_of_envs_the_params_of_its_own_age():
         rows = slice(j * block, (j + 1) * block)
         for a, b in zip(jax.tree_util.tree_leaves((carry, out)), jax.tree_util.tree_leaves((carry_j, out_j))):
             np.testing.assert_allclose(a[rows], b[rows], rtol=1e-5, atol=1e-6)
-    assert not _same(history[n_up - 1], history[n_up - 2]) and n % lag == 0
 
 
 def test_actor_lag_must_be_non_negative():
