@@ -245,11 +245,10 @@ class Trainer:
             return state.params, state
         lag = self.cfg.actor_lag
         slot = state.update % lag
-        if self.cfg.actor_lag_spread:  # block j - 1 takes the params from before update u - j, slot (u - j) % L
-            slots = (state.update - jnp.arange(1, lag + 1)) % lag
-            acting = jax.tree_util.tree_map(lambda r: r[slots], state.actor_params)
-        else:
-            acting = jax.tree_util.tree_map(lambda r: r[slot], state.actor_params)
+        # the params from before update u - age sit in slot (u - age) % L: age L alone (slot u % L, about to take the
+        # learner's current params), or with the spread ages 1..L, one per block of envs
+        ages = jnp.arange(1, lag + 1) if self.cfg.actor_lag_spread else lag
+        acting = jax.tree_util.tree_map(lambda r: r[(state.update - ages) % lag], state.actor_params)
         ring = jax.tree_util.tree_map(lambda r, p: r.at[slot].set(p), state.actor_params, state.params)
         return acting, state.replace(actor_params=ring)
 
