@@ -177,7 +177,8 @@ def test_intrinsic_module_episodic_state_reward_and_own_update():
     trainer = Trainer(cfg, Algorithm("bonus", intrinsic=(EpisodeStepBonus(),)))
     state = trainer.init(run_keys(cfg), batch_hparams(cfg))
     single = jax.tree_util.tree_map(lambda x: x[0], state)
-    _, traj = jax.jit(trainer._rollout)(single, jax.tree_util.tree_map(lambda x: x[0], batch_hparams(cfg)))
+    hp = jax.tree_util.tree_map(lambda x: x[0], batch_hparams(cfg))
+    _, traj = jax.jit(trainer._rollout)(single, hp, single.params)
     feats = traj["intrinsic"]["stepbonus"]
     # the episodic counter restarts with each episode: it equals the env's in-episode step count,
     # except on the step where the env reset (time 0 after the reset)

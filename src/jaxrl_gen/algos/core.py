@@ -286,11 +286,12 @@ class Trainer:
         slots = -(-self.cfg.num_steps // max(max_steps, 1))
         return slots if slots < self.cfg.num_steps else None
 
-    def _rollout(self, state: TrainState, hp: HParams, acting: dict | None = None):
-        """T steps of every env, acting with ``acting`` (default: the learner's params); the values that
-        bootstrap truncations and the rollout's end are the learner's."""
+    def _rollout(self, state: TrainState, hp: HParams, acting: dict):
+        """T steps of every env, acting with ``acting`` (from :meth:`_acting_params`: the learner's params, or
+        with ``actor_lag`` older ones, stacked per block of envs with ``actor_lag_spread``; required, so no caller
+        can act with unstacked params where a stack is due); the values that bootstrap truncations and the
+        rollout's end are the learner's."""
         cfg, net = self.cfg, self.net
-        acting = state.params if acting is None else acting
         keep_next = bool(self.algo.intrinsic)
         slots = self.bootstrap_slots
         n, rows = cfg.num_envs, jnp.arange(cfg.num_envs)
