@@ -177,8 +177,7 @@ def test_intrinsic_module_episodic_state_reward_and_own_update():
     trainer = Trainer(cfg, Algorithm("bonus", intrinsic=(EpisodeStepBonus(),)))
     state = trainer.init(run_keys(cfg), batch_hparams(cfg))
     single = jax.tree_util.tree_map(lambda x: x[0], state)
-    hp = jax.tree_util.tree_map(lambda x: x[0], batch_hparams(cfg))
-    _, traj = jax.jit(trainer._rollout)(single, hp, single.params)
+    _, traj = jax.jit(trainer._rollout)(single, jax.tree_util.tree_map(lambda x: x[0], batch_hparams(cfg)))
     feats = traj["intrinsic"]["stepbonus"]
     # the episodic counter restarts with each episode: it equals the env's in-episode step count,
     # except on the step where the env reset (time 0 after the reset)
@@ -532,6 +531,13 @@ def test_actor_lag_spread_gives_each_block_of_envs_the_params_of_its_own_age():
         rows = slice(j * block, (j + 1) * block)
         for a, b in zip(jax.tree_util.tree_leaves((carry, out)), jax.tree_util.tree_leaves((carry_j, out_j))):
             np.testing.assert_allclose(a[rows], b[rows], rtol=1e-5, atol=1e-6)
+    # a rollout left to pick its acting params acts with update_step's stack, not the learner's own params
+    acting, s_ring = trainer._acting_params(s)
+    roll = jax.jit(trainer._rollout)
+    (s_a, a), (s_b, b) = roll(s, hp), roll(s_ring, hp, acting)
+    assert _same(s_a, s_b)
+    for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
 
 def test_actor_lag_must_be_non_negative():

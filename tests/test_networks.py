@@ -181,7 +181,7 @@ def test_ppo_lstm_two_layers_trains_and_replays_sequences():
     # the loss's sequence forward from the stored carry0 reproduces the acting-time values
     @jax.jit
     def replay(s):
-        _, traj = trainer._rollout(s, hp1, s.params)
+        _, traj = trainer._rollout(s, hp1)
         return traj, trainer._forward(s.params, traj, traj["obs"])
 
     traj, out = replay(s)

@@ -286,11 +286,13 @@ class Trainer:
         slots = -(-self.cfg.num_steps // max(max_steps, 1))
         return slots if slots < self.cfg.num_steps else None
 
-    def _rollout(self, state: TrainState, hp: HParams, acting: dict):
-        """T steps of every env, acting with ``acting`` (from :meth:`_acting_params`: the learner's params, or
-        with ``actor_lag`` older ones, stacked per block of envs with ``actor_lag_spread``; required, so no caller
-        can act with unstacked params where a stack is due); the values that bootstrap truncations and the
-        rollout's end are the learner's."""
+    def _rollout(self, state: TrainState, hp: HParams, acting: dict | None = None):
+        """T steps of every env, acting with ``acting``: the learner's params, or with ``actor_lag`` older ones
+        (stacked per block of envs with ``actor_lag_spread``). Left out, :meth:`_acting_params` picks them, so a
+        caller outside ``update_step`` (tests, the explore bench) acts as training does; the values that
+        bootstrap truncations and the rollout's end are the learner's."""
+        if acting is None:
+            acting, state = self._acting_params(state)
         cfg, net = self.cfg, self.net
         keep_next = bool(self.algo.intrinsic)
         slots = self.bootstrap_slots
