@@ -535,9 +535,7 @@ def test_actor_lag_spread_gives_each_block_of_envs_the_params_of_its_own_age():
     acting, s_ring = trainer._acting_params(s)
     roll = jax.jit(trainer._rollout)
     (s_a, a), (s_b, b) = roll(s, hp), roll(s_ring, hp, acting)
-    assert _same(s_a, s_b)
-    for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b)):
-        np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
+    assert _same(s_a, s_b) and _same(a, b)
 
 
 def test_actor_lag_must_be_non_negative():

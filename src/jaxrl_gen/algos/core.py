@@ -288,9 +288,9 @@ class Trainer:
 
     def _rollout(self, state: TrainState, hp: HParams, acting: dict | None = None):
         """T steps of every env, acting with ``acting``: the learner's params, or with ``actor_lag`` older ones
-        (stacked per block of envs with ``actor_lag_spread``). Left out, :meth:`_acting_params` picks them, so a
-        caller outside ``update_step`` (tests, the explore bench) acts as training does; the values that
-        bootstrap truncations and the rollout's end are the learner's."""
+        (stacked per block of envs with ``actor_lag_spread``). Left out, as ``update_step`` and the explore bench
+        leave it, :meth:`_acting_params` picks them and turns the lag ring; the values that bootstrap truncations
+        and the rollout's end are the learner's."""
         if acting is None:
             acting, state = self._acting_params(state)
         cfg, net = self.cfg, self.net
@@ -627,8 +627,7 @@ class Trainer:
 
     def update_step(self, state: TrainState, hp: HParams, update: jax.Array):
         """One update of one run. ``update`` is the (unbatched) update index."""
-        acting, state = self._acting_params(state)
-        state, traj = self._rollout(state, hp, acting)
+        state, traj = self._rollout(state, hp)
         key, k_phase, k_intr = jax.random.split(state.key, 3)
         state = state.replace(key=key)
         metrics: dict[str, jax.Array] = {}
