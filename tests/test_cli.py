@@ -276,3 +276,41 @@ def test_resume_with_larger_total_steps_extends_a_finished_run(tmp_path):
     assert main(["--resume", str(tmp_path / "lin"), "--total-steps", str(4 * 8 * 8)]) == 2
     with pytest.raises(ConfigError, match="lr_schedule"):  # the Python entry point refuses it too
         train_run(lin.replace(total_steps=4 * 8 * 8), tmp_path / "lin", resume=True, progress=False)
+
+
+def test_branch_trains_on_from_a_checkpoint_with_changed_traced_options(tmp_path, capsys):
+    """--branch SRC --out DST: with no change it continues exactly as --resume of SRC does; with a traced option
+    changed it shares SRC's rows up to the checkpoint, differs after, and records what changed; a static option,
+    a missing --out, a used directory or a sweep exit 2 before anything is written."""
+    cfg = tiny(total_steps=4 * 8 * 6)
+    src = tmp_path / "src"
+    assert train_run(cfg, src, progress=False, stop_after_chunks=1).interrupted  # checkpoint at update 2
+    same, ent = tmp_path / "same", tmp_path / "ent"
+    assert main(["--branch", str(src), "--out", str(same), "--no-progress"]) == 0
+    assert main(["--branch", str(src), "--out", str(ent), "--ent-coef", "0.5", "--coefs", "int_lr=1e-5",
+                 "--no-progress"]) == 0
+    train_run(cfg, src, resume=True, progress=False)
+    a, b, c = _rows(src), _rows(same), _rows(ent)
+    assert len(a) == len(b) == len(c) == 6
+    strip = lambda r: {k: v for k, v in r.items() if v is not None}
+    assert [strip(r) for r in a] == [strip(r) for r in b]
+    assert [strip(r) for r in a[:2]] == [strip(r) for r in c[:2]]
+    assert all(ra["loss/entropy"] != rc["loss/entropy"] for ra, rc in zip(a[2:], c[2:]))
+    stored = json.loads((ent / "config.json").read_text())
+    assert stored["config"]["ent_coef"] == 0.5 and stored["config"]["out"] == str(ent)
+    assert stored["branch"]["from"] == str(src) and stored["branch"]["update"] == 2
+    assert stored["branch"]["changed"]["ent_coef"] == [cfg.ent_coef, 0.5]
+    assert stored["branch"]["changed"]["coefs"][1]["int_lr"] == 1e-5
+    capsys.readouterr()
+    for extra, needle in ((["--out", str(tmp_path / "b"), "--num-envs", "8"], "--num-envs cannot change; a branch may change: --lr, --gamma"),
+                          ([], "needs --out NEW_DIR"),
+                          (["--out", str(ent)], "already holds a run"),
+                          (["--out", str(tmp_path / "b"), "--resume", str(src)], "takes no --resume")):
+        assert main(["--branch", str(src), *extra]) == 2
+        assert needle in capsys.readouterr().err
+    assert main(["--branch", str(tmp_path / "nope"), "--out", str(tmp_path / "b")]) == 2
+    assert "no checkpoint to branch from" in capsys.readouterr().err
+    (tmp_path / "sw").mkdir()
+    (tmp_path / "sw" / "sweep.json").write_text("{}")
+    assert main(["--branch", str(tmp_path / "sw"), "--out", str(tmp_path / "b")]) == 2
+    assert "sweep.json" in capsys.readouterr().err and not (tmp_path / "b").exists()

@@ -1,8 +1,10 @@
-"""The thin Python loop around the compiled chunks: progress, metrics, checkpoints, resume and
-clean interruption (SIGINT/SIGTERM finish the chunk in flight, checkpoint and exit)."""
+"""The thin Python loop around the compiled chunks: progress, metrics, checkpoints, resume, branches
+and clean interruption (SIGINT/SIGTERM finish the chunk in flight, checkpoint and exit)."""
 
 from __future__ import annotations
 
+import json
+import shutil
 import signal
 import sys
 import time
@@ -15,7 +17,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxrl_gen.algos.core import Trainer, batch_hparams, run_keys
-from jaxrl_gen.config import Config, ConfigError, HParams
+from jaxrl_gen.config import TRACED, Config, ConfigError, HParams, build
 from jaxrl_gen.plots import learning_curve
 from jaxrl_gen.rundir import RunDir, chunk_rows
 
@@ -104,6 +106,54 @@ def extended(cfg: Config, total_steps: int) -> Config:
                           f"over its total_steps ({cfg.total_steps}); only runs with lr_schedule 'constant' "
                           "can be extended")
     return cfg.replace(total_steps=total_steps)
+
+
+#: what a branch may change: the traced hyperparameters and the traced coefficients (``coefs``) enter the
+#: program as data, so the checkpoint's state fits them as it is; ``devices`` is where the branch trains
+BRANCH_OPTIONS = (*TRACED, "coefs", "devices")
+
+
+def branch(src: str | Path, dst: str | Path, changes: dict[str, Any]) -> Config:
+    """Start a new run directory ``dst`` from the checkpoint of the run in ``src``, with ``changes`` (option name
+    -> value, as on the command line) made to its stored config; returns that config. ``train_run(cfg, dst,
+    resume=True)`` then trains the branch on from the checkpoint's update, so one run's training can be split into
+    what-ifs (a bonus switched off at 70M frames, a smaller entropy bonus after a solve) without retraining the
+    shared start. ``dst`` gets the checkpoint, the metrics rows it covers (identical in both runs) and a
+    ``config.json`` whose ``branch`` entry records the source, the update and each change (old, new).
+    Only :data:`BRANCH_OPTIONS` may change; a sweep's runs (their settings live in ``sweep.json``) cannot be
+    branched. Every error is raised before anything is written or compiled."""
+    from jaxrl_gen.algos.registry import validate
+
+    src_rd, dst_rd = RunDir(src), RunDir(dst)
+    if (src_rd.path / "sweep.json").exists() or (src_rd.path.parent / "sweep.json").exists():
+        raise ConfigError(f"{src_rd.path} is a sweep or a program of one: its runs' settings live in sweep.json, "
+                          "so branching them is not supported; branch a run trained without --sweep")
+    if not src_rd.has_checkpoint():
+        raise FileNotFoundError(f"{src_rd.path}: no checkpoint to branch from")
+    if dst_rd.path.resolve() == src_rd.path.resolve():
+        raise ConfigError(f"the branch needs a directory of its own, not {src_rd.path} (give --out NEW_DIR)")
+    if (dst_rd.path / "config.json").exists() or dst_rd.has_checkpoint():
+        raise ConfigError(f"{dst_rd.path} already holds a run; give the branch a new directory")
+    bad = sorted(set(changes) - set(BRANCH_OPTIONS))
+    if bad:
+        flag = lambda names: ", ".join("--" + n.replace("_", "-") for n in names)
+        raise ConfigError(f"a branch keeps its source's shapes and program, so {flag(bad)} cannot change; "
+                          f"a branch may change: {flag(BRANCH_OPTIONS)}")
+    stored, extra = src_rd.read_config()
+    cfg = build(changes, stored).replace(out=str(dst_rd.path))
+    validate(cfg)
+    meta = src_rd.checkpoint_meta()
+    changed = {k: [getattr(stored, k), getattr(cfg, k)] for k in changes if getattr(stored, k) != getattr(cfg, k)}
+    origin = {"from": str(src_rd.path), "update": int(meta["update"]), "changed": changed}
+    if "branch" in extra:  # a branch of a branch keeps the earlier ones' records
+        origin["earlier"] = extra["branch"]
+    (dst_rd.path / "checkpoint").mkdir(parents=True, exist_ok=True)
+    for name in ("state.msgpack", "meta.json"):  # the state first: the meta file marks a checkpoint as there
+        shutil.copyfile(src_rd.path / "checkpoint" / name, dst_rd.path / "checkpoint" / name)
+    rows = [r for r in src_rd.read_metrics() if r["update"] < int(meta["update"])]
+    dst_rd.metrics_path.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    dst_rd.write_config(cfg, {**extra, "branch": origin})
+    return cfg
 
 
 def train_run(cfg: Config, run_dir: str | Path | None = None, resume: bool = False, progress: bool = True,

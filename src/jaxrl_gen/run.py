@@ -32,7 +32,8 @@ def _epilog() -> str:
             "\n\nexamples:\n  python -m jaxrl_gen.run\n  python -m jaxrl_gen.run --num-seeds 4 --lr 1e-3\n"
             "  python -m jaxrl_gen.run --algo impala --env GridNav-8x8 --total-steps 200000\n"
             "  python -m jaxrl_gen.run --config experiments/gridnav_ppo.toml --out runs/mine\n"
-            "  python -m jaxrl_gen.run --resume runs/mine\n")
+            "  python -m jaxrl_gen.run --resume runs/mine\n"
+            "  python -m jaxrl_gen.run --branch runs/mine --out runs/mine-int0 --int-coef 0\n")
 
 
 def parser() -> argparse.ArgumentParser:
@@ -42,6 +43,8 @@ def parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--config", metavar="FILE", help="TOML or YAML file of options (command line wins)")
     p.add_argument("--resume", metavar="DIR", help="continue the stopped run in DIR from its checkpoint")
+    p.add_argument("--branch", metavar="DIR", help="train a new run (in --out) on from the checkpoint of the run in "
+                   "DIR, with the traced options given here changed, e.g. --int-coef 0 or --coefs int_lr=1e-5")
     p.add_argument("--no-progress", action="store_true", help="do not print the progress line")
     p.add_argument("--sweep", nargs="+", metavar="KEY=SPEC", default=[],
                    help="sweep, e.g. lr=1e-4,3e-4 ent_coef=0,0.01 or lr=loguniform(1e-5,1e-2); traced keys "
@@ -75,7 +78,7 @@ def resolve(argv: Sequence[str] | None = None) -> tuple[Config, argparse.Namespa
     from jaxrl_gen.config import build
 
     cfg = build(cli, cfg)
-    if not args.resume:  # a resumed run's stored config is checked when main loads it
+    if not (args.resume or args.branch):  # a resumed or branched run's stored config is checked when main loads it
         validate(cfg)
     from jaxrl_gen import sweep
 
@@ -92,7 +95,7 @@ def resolve(argv: Sequence[str] | None = None) -> tuple[Config, argparse.Namespa
     from jaxrl_gen.sharding import choose_layout, resolve_devices
 
     n_dev = len(resolve_devices(cfg.devices))
-    if not dims and not args.resume:
+    if not dims and not (args.resume or args.branch):
         choose_layout(cfg.parallel, n_dev, cfg.num_seeds, cfg.num_envs)
     return cfg, args
 
@@ -108,8 +111,24 @@ def resume_options(args: argparse.Namespace, sweep_resume: bool) -> set[str]:
         names = ", ".join("--" + b.replace("_", "-") for b in bad)
         ok = ", ".join("--" + a.replace("_", "-") for a in sorted(allowed))
         raise ConfigError(f"--resume continues the stored config of {args.resume}; {names} cannot be changed "
-                          f"there (allowed beside --resume: {ok})")
+                          f"there (allowed beside --resume: {ok}; to train on with a traced option changed, use "
+                          f"--branch {args.resume} --out NEW_DIR)")
     return given
+
+
+def branch_from(args: argparse.Namespace) -> Config:
+    """``--branch SRC --out DST [options]``: the new run directory written (see :func:`jaxrl_gen.launch.branch`)
+    and its config; the options given are applied to the source's stored config, as given on the command line."""
+    from jaxrl_gen.launch import branch
+
+    if args.resume or args.config or args.sweep:
+        raise ConfigError("--branch starts from the stored config of its source run; it takes no --resume, "
+                          "--config or --sweep")
+    given = {k: v for k, v in vars(args).items() if k in FIELDS}
+    out = given.pop("out", None)
+    if not out:
+        raise ConfigError(f"--branch {args.branch} needs --out NEW_DIR: the branch trains into a directory of its own")
+    return branch(args.branch, out, given)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
@@ -117,9 +136,12 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         cfg, args = resolve(argv)
+        if args.branch:
+            cfg = branch_from(args)
+            args.resume = cfg.out  # the branch trains on as a resumed run of its own directory
         sweep_resume = bool(args.resume) and (Path(args.resume) / "sweep.json").exists()
-        given = resume_options(args, sweep_resume) if args.resume else set()
-        if args.resume and not sweep_resume:
+        given = resume_options(args, sweep_resume) if args.resume and not args.branch else set()
+        if args.resume and not sweep_resume and not args.branch:
             from jaxrl_gen.algos.registry import validate
             from jaxrl_gen.launch import extended
             from jaxrl_gen.rundir import RunDir

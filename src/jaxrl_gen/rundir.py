@@ -209,16 +209,17 @@ class RunDir:
         or one without a checkpoint, is not finished; ``--resume --total-steps`` can still extend one)."""
         if not self.has_checkpoint():
             return False
-        return int(self._checkpoint_meta()["next_chunk"]) >= self.read_config()[0].num_chunks
+        return int(self.checkpoint_meta()["next_chunk"]) >= self.read_config()[0].num_chunks
 
-    def _checkpoint_meta(self) -> dict[str, Any]:
+    def checkpoint_meta(self) -> dict[str, Any]:
+        """The checkpoint's ``{"next_chunk", "update"}``: the first chunk and update it has not trained."""
         return json.loads((self.path / "checkpoint" / "meta.json").read_text())
 
     def load_checkpoint(self, template: Any) -> tuple[Any, dict[str, Any]]:
         """The saved state in ``template``'s structure. Top-level fields that a newer version added
         (absent from an older checkpoint) keep the template's (freshly initialised) values; an abstract
         template's (``jax.eval_shape``) give zeros, as init writes for such running statistics."""
-        meta = self._checkpoint_meta()
+        meta = self.checkpoint_meta()
         saved = serialization.msgpack_restore((self.path / "checkpoint" / "state.msgpack").read_bytes())
         fresh = serialization.to_state_dict(template)
         if isinstance(saved, dict) and isinstance(fresh, dict):
