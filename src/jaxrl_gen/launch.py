@@ -126,8 +126,8 @@ def branch(src: str | Path, dst: str | Path, changes: dict[str, Any]) -> Config:
 
     src_rd, dst_rd = RunDir(src), RunDir(dst)
     if (src_rd.path / "sweep.json").exists() or (src_rd.path.parent / "sweep.json").exists():
-        raise ConfigError(f"{src_rd.path} is a sweep or a program of one: its runs' settings live in sweep.json, "
-                          "so branching them is not supported; branch a run trained without --sweep")
+        raise ConfigError(f"{src_rd.path} is a sweep folder or one of its programs: its runs' settings live in "
+                          "sweep.json, so branching them is not supported; branch a run trained without --sweep")
     if not src_rd.has_checkpoint():
         raise FileNotFoundError(f"{src_rd.path}: no checkpoint to branch from")
     if dst_rd.path.resolve() == src_rd.path.resolve():
