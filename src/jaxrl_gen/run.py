@@ -116,9 +116,10 @@ def resume_options(args: argparse.Namespace, sweep_resume: bool) -> set[str]:
     return given
 
 
-def branch_from(args: argparse.Namespace) -> Config:
+def branch_from(args: argparse.Namespace, cfg: Config) -> Config:
     """``--branch SRC --out DST [options]``: the new run directory written (see :func:`jaxrl_gen.launch.branch`)
-    and its config; the options given are applied to the source's stored config, as given on the command line."""
+    and its config; the options given are applied to the source's stored config, as given on the command line.
+    As on ``--resume``, the branch trains on this machine's devices (``cfg.devices``: ``--devices`` or the default)."""
     from jaxrl_gen.launch import branch
 
     if args.resume or args.config or args.sweep:
@@ -126,6 +127,7 @@ def branch_from(args: argparse.Namespace) -> Config:
                           "--config or --sweep")
     given = {k: v for k, v in vars(args).items() if k in FIELDS}
     out = given.pop("out", None)
+    given.setdefault("devices", cfg.devices)
     if not out:
         raise ConfigError(f"--branch {args.branch} needs --out NEW_DIR: the branch trains into a directory of its own")
     return branch(args.branch, out, given)
@@ -137,7 +139,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         cfg, args = resolve(argv)
         if args.branch:
-            cfg = branch_from(args)
+            cfg = branch_from(args, cfg)
             args.resume = cfg.out  # the branch trains on as a resumed run of its own directory
         sweep_resume = bool(args.resume) and (Path(args.resume) / "sweep.json").exists()
         given = resume_options(args, sweep_resume) if args.resume and not args.branch else set()
