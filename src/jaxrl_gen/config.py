@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -201,6 +202,11 @@ class Config:
 
 FIELDS = {f.name: f for f in dataclasses.fields(Config)}
 TRACED = tuple(n for n, f in FIELDS.items() if f.metadata["traced"])
+
+
+def flags(names: Sequence[str]) -> str:
+    """Option names as the command line spells them, comma-joined (``["int_coef"]`` -> ``"--int-coef"``), for errors."""
+    return ", ".join("--" + n.replace("_", "-") for n in names)
 
 
 @struct.dataclass

@@ -3,7 +3,6 @@ and clean interruption (SIGINT/SIGTERM finish the chunk in flight, checkpoint an
 
 from __future__ import annotations
 
-import json
 import shutil
 import signal
 import sys
@@ -17,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxrl_gen.algos.core import Trainer, batch_hparams, run_keys
-from jaxrl_gen.config import TRACED, Config, ConfigError, HParams, build
+from jaxrl_gen.config import TRACED, Config, ConfigError, HParams, build, flags
 from jaxrl_gen.plots import learning_curve
 from jaxrl_gen.rundir import RunDir, chunk_rows
 
@@ -136,9 +135,8 @@ def branch(src: str | Path, dst: str | Path, changes: dict[str, Any]) -> Config:
         raise ConfigError(f"{dst_rd.path} already holds a run; give the branch a new directory")
     bad = sorted(set(changes) - set(BRANCH_OPTIONS))
     if bad:
-        flag = lambda names: ", ".join("--" + n.replace("_", "-") for n in names)
-        raise ConfigError(f"a branch keeps its source's shapes and program, so {flag(bad)} cannot change; "
-                          f"a branch may change: {flag(BRANCH_OPTIONS)}")
+        raise ConfigError(f"a branch keeps its source's shapes and program, so {flags(bad)} cannot change; "
+                          f"a branch may change: {flags(BRANCH_OPTIONS)}")
     stored, extra = src_rd.read_config()
     cfg = build(changes, stored).replace(out=str(dst_rd.path))
     validate(cfg)
@@ -150,8 +148,9 @@ def branch(src: str | Path, dst: str | Path, changes: dict[str, Any]) -> Config:
     (dst_rd.path / "checkpoint").mkdir(parents=True, exist_ok=True)
     for name in ("state.msgpack", "meta.json"):  # the state first: the meta file marks a checkpoint as there
         shutil.copyfile(src_rd.path / "checkpoint" / name, dst_rd.path / "checkpoint" / name)
-    rows = [r for r in src_rd.read_metrics() if r["update"] < int(meta["update"])]
-    dst_rd.metrics_path.write_text("".join(json.dumps(r) + "\n" for r in rows))
+    if src_rd.metrics_path.exists():
+        shutil.copyfile(src_rd.metrics_path, dst_rd.metrics_path)
+    dst_rd.truncate_metrics(int(meta["update"]))  # the rows the checkpoint covers, as a resume keeps them
     dst_rd.write_config(cfg, {**extra, "branch": origin})
     return cfg
 

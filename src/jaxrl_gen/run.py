@@ -12,7 +12,7 @@ import sys
 import textwrap
 from typing import Any, Sequence
 
-from jaxrl_gen.config import FIELDS, Config, ConfigError, load_file
+from jaxrl_gen.config import FIELDS, Config, ConfigError, flags, load_file
 
 EXIT_BAD_INPUT = 2
 
@@ -108,10 +108,8 @@ def resume_options(args: argparse.Namespace, sweep_resume: bool) -> set[str]:
     given = {k for k in vars(args) if k in FIELDS}
     bad = sorted(given - allowed) + (["config"] if args.config else [])
     if bad:
-        names = ", ".join("--" + b.replace("_", "-") for b in bad)
-        ok = ", ".join("--" + a.replace("_", "-") for a in sorted(allowed))
-        raise ConfigError(f"--resume continues the stored config of {args.resume}; {names} cannot be changed "
-                          f"there (allowed beside --resume: {ok}; to train on with a traced option changed, use "
+        raise ConfigError(f"--resume continues the stored config of {args.resume}; {flags(bad)} cannot be changed "
+                          f"there (allowed beside --resume: {flags(sorted(allowed))}; to train on with a traced option changed, use "
                           f"--branch {args.resume} --out NEW_DIR)")
     return given
 
@@ -127,9 +125,9 @@ def branch_from(args: argparse.Namespace, cfg: Config) -> Config:
                           "--config or --sweep")
     given = {k: v for k, v in vars(args).items() if k in FIELDS}
     out = given.pop("out", None)
-    given.setdefault("devices", cfg.devices)
     if not out:
         raise ConfigError(f"--branch {args.branch} needs --out NEW_DIR: the branch trains into a directory of its own")
+    given.setdefault("devices", cfg.devices)
     return branch(args.branch, out, given)
 
 
@@ -138,22 +136,24 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     try:
         cfg, args = resolve(argv)
+        sweep_resume = False
         if args.branch:
             cfg = branch_from(args, cfg)
             args.resume = cfg.out  # the branch trains on as a resumed run of its own directory
-        sweep_resume = bool(args.resume) and (Path(args.resume) / "sweep.json").exists()
-        given = resume_options(args, sweep_resume) if args.resume and not args.branch else set()
-        if args.resume and not sweep_resume and not args.branch:
-            from jaxrl_gen.algos.registry import validate
-            from jaxrl_gen.launch import extended
-            from jaxrl_gen.rundir import RunDir
+        elif args.resume:
+            sweep_resume = (Path(args.resume) / "sweep.json").exists()
+            given = resume_options(args, sweep_resume)
+            if not sweep_resume:
+                from jaxrl_gen.algos.registry import validate
+                from jaxrl_gen.launch import extended
+                from jaxrl_gen.rundir import RunDir
 
-            # the stored config, on the devices of this machine (a run may move between machines),
-            # with the budget given on the command line (already parsed into cfg by resolve)
-            stored, _ = RunDir(args.resume).read_config()
-            total = cfg.total_steps if "total_steps" in given else stored.total_steps
-            cfg = extended(stored.replace(devices=cfg.devices), total)
-            validate(cfg)
+                # the stored config, on the devices of this machine (a run may move between machines),
+                # with the budget given on the command line (already parsed into cfg by resolve)
+                stored, _ = RunDir(args.resume).read_config()
+                total = cfg.total_steps if "total_steps" in given else stored.total_steps
+                cfg = extended(stored.replace(devices=cfg.devices), total)
+                validate(cfg)
     except (ConfigError, FileNotFoundError) as e:
         print(f"error: {e}", file=sys.stderr)
         return EXIT_BAD_INPUT
